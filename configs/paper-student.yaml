@@ -1,0 +1,28 @@
+# Chimera student (Kinaema architecture) at the paper's sizes: B=20 slots of
+# E=3072, 3 self-attention layers, 24 heads, 3-cell shared GRU gate; distilled
+# over N=4 segments of T ~ U[50, 200] with lambda = 0.001, 400 epochs.
+model:
+  student:
+    kind: kinaema
+    slots: 20
+    dim: 3072
+    layers: 3
+    heads: 24
+    gru_layers: 3
+distill:
+  min_len: 50
+  max_len: 200
+  segments: 4
+  weight: 0.001
+  bptt: 0
+  teacher: cache
+  teacher_checkpoint: runs/paper-teacher/latest
+  cache: runs/paper-cache
+  epochs: 400
+  out: runs/paper-student
+train:
+  epochs: 400
+cache:
+  stride: 10
+  dtype: float16
+  out: runs/paper-cache

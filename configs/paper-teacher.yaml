@@ -1,0 +1,25 @@
+# LBHT teacher at the paper's sizes (appendix B/C): 7 layers, 24 heads, E=3072,
+# B=20 bottleneck tokens, T ~ U[50, 400], batch 32, 600 epochs, L_RPE + L_MIM.
+# Every value not listed is the default, which is the paper's.
+data:
+  train: datasets/train.h5
+  val: datasets/val.h5
+  test: datasets/test.h5
+model:
+  teacher:
+    bottleneck: true
+    tokens: 20
+    dim: 3072
+    layers: 7
+    heads: 24
+    causal: false
+train:
+  min_len: 50
+  max_len: 400
+  batch_size: 32
+  epochs: 600
+  out: runs/paper-teacher
+optim:
+  lr: 1.5e-4
+  min_lr: 1.0e-8
+  warmup_epochs: 40

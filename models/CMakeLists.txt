@@ -1,0 +1,2 @@
+# models/: encoders, teacher, student, decoders, losses, pose math. LibTorch only.
+chimera_add_library(chimera_models)

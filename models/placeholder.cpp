@@ -1,0 +1,1 @@
+// Placeholder so the models library has a translation unit until its first module lands.

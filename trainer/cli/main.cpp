@@ -1,0 +1,64 @@
+// The `chimera` executable: parses the subcommand, runs it, and turns every
+// error into one clear line on stderr and an exit code (DESIGN.md §8):
+//   2  usage / config / refused input (std::invalid_argument and CLI11 errors)
+//   1  runtime failure (any other exception)
+#include <c10/util/Exception.h>
+
+#include <iostream>
+
+#include "trainer/cli/command.h"
+
+namespace {
+
+// c10::Error carries a C++ backtrace in what(); keep the first line only.
+std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace chimera::cli;
+  CLI::App app{"Chimera: distil a full-history transformer teacher into a recurrent transformer memory"};
+  app.set_version_flag("--version", std::string("chimera ") + CHIMERA_VERSION);
+  app.require_subcommand(1);
+  app.fallthrough(false);
+
+  CommandSet commands(app);
+  add_simulate_command(commands);
+  add_train_teacher_command(commands);
+  add_build_cache_command(commands);
+  add_distill_command(commands);
+  add_eval_command(commands);
+  add_quickstart_command(commands);
+  add_bench_command(commands);
+  add_info_command(commands);
+  add_checkpoint_command(commands);
+  add_cache_command(commands);
+  add_config_command(commands);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "chimera: " << e.what() << " (see chimera --help)\n";
+    return 2;
+  }
+
+  try {
+    const auto* run = commands.selected();
+    return run ? (*run)() : 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "chimera: error: " << first_line(e.what()) << "\n";
+    return 2;
+  } catch (const c10::Error& e) {
+    std::cerr << "chimera: error: " << first_line(e.what_without_backtrace()) << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "chimera: error: " << first_line(e.what()) << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,316 @@
+#include "trainer/config/config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <type_traits>
+
+namespace chimera::config {
+namespace {
+
+// --- type names and conversions ----------------------------------------------
+
+template <class T>
+struct TypeName;
+template <> struct TypeName<bool> { static constexpr const char* value = "bool"; };
+template <> struct TypeName<int64_t> { static constexpr const char* value = "integer"; };
+template <> struct TypeName<double> { static constexpr const char* value = "number"; };
+template <> struct TypeName<std::string> { static constexpr const char* value = "string"; };
+template <> struct TypeName<std::vector<std::string>> { static constexpr const char* value = "list of strings"; };
+template <> struct TypeName<std::vector<int64_t>> { static constexpr const char* value = "list of integers"; };
+
+size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<size_t> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diagonal = row[0];
+    row[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t above = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = above;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string join_path(const std::string& prefix, const std::string& name) {
+  return prefix.empty() ? name : prefix + "." + name;
+}
+
+// Where a YAML node came from, for error messages: "file:line" or the override text.
+std::string where(const std::string& source, const YAML::Node& node) {
+  if (source.rfind("override", 0) == 0) return source;
+  const YAML::Mark mark = node.Mark();
+  if (mark.line < 0) return source;
+  return source + ":" + std::to_string(mark.line + 1);
+}
+
+template <class T>
+T scalar_as(const YAML::Node& node, const std::string& key, const std::string& origin) {
+  if (!node.IsScalar()) {
+    throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + ", got a " +
+                      (node.IsSequence() ? "list" : "mapping"));
+  }
+  try {
+    if constexpr (std::is_same_v<T, bool>) {
+      return node.as<bool>();
+    } else if constexpr (std::is_same_v<T, int64_t>) {
+      return node.as<int64_t>();
+    } else if constexpr (std::is_same_v<T, double>) {
+      return node.as<double>();
+    } else {
+      return node.as<std::string>();
+    }
+  } catch (const YAML::Exception&) {
+    throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + ", got '" +
+                      node.Scalar() + "'");
+  }
+}
+
+template <class T>
+T convert(const YAML::Node& node, const std::string& key, const std::string& origin) {
+  if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int64_t>>) {
+    using Item = typename T::value_type;
+    if (node.IsNull()) return {};
+    if (!node.IsSequence()) {
+      throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + " like [a, b]");
+    }
+    T out;
+    for (const YAML::Node& item : node) out.push_back(scalar_as<Item>(item, key, origin));
+    return out;
+  } else {
+    return scalar_as<T>(node, key, origin);
+  }
+}
+
+// --- visitors ------------------------------------------------------------------
+
+// Reads the keys present in a YAML mapping into a section; rejects unknown keys.
+class YamlReader {
+ public:
+  YamlReader(const YAML::Node& node, std::string prefix, std::string source)
+      : node_(node), prefix_(std::move(prefix)), source_(std::move(source)) {}
+
+  template <class T>
+  void field(const char* name, T& value, const char*) {
+    known_.push_back(name);
+    const YAML::Node child = node_[name];
+    if (child) value = convert<T>(child, join_path(prefix_, name), where(source_, child));
+  }
+
+  template <class S>
+  void section(const char* name, S& sub) {
+    known_.push_back(name);
+    const YAML::Node child = node_[name];
+    if (!child || child.IsNull()) return;
+    const std::string path = join_path(prefix_, name);
+    if (!child.IsMap()) throw ConfigError(where(source_, child) + ": " + path + ": expected a mapping");
+    YamlReader reader(child, path, source_);
+    sub.visit(reader);
+    reader.reject_unknown();
+  }
+
+  void reject_unknown() const {
+    for (const auto& entry : node_) {
+      const std::string key = entry.first.as<std::string>();
+      if (std::find(known_.begin(), known_.end(), key) != known_.end()) continue;
+      std::string best;
+      size_t best_distance = 1000;
+      for (const std::string& candidate : known_) {
+        const size_t d = edit_distance(key, candidate);
+        if (d < best_distance) best_distance = d, best = candidate;
+      }
+      std::string message = where(source_, entry.first) + ": unknown key '" + join_path(prefix_, key) + "'";
+      if (best_distance <= std::max<size_t>(2, key.size() / 3)) {
+        message += " (did you mean '" + join_path(prefix_, best) + "'?)";
+      }
+      throw ConfigError(message);
+    }
+  }
+
+ private:
+  const YAML::Node& node_;
+  std::string prefix_;
+  std::string source_;
+  std::vector<std::string> known_;
+};
+
+class YamlWriter {
+ public:
+  explicit YamlWriter(YAML::Emitter& out) : out_(out) {}
+
+  template <class T>
+  void field(const char* name, const T& value, const char*) {
+    out_ << YAML::Key << name << YAML::Value;
+    if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int64_t>>) {
+      out_ << YAML::Flow << YAML::BeginSeq;
+      for (const auto& item : value) out_ << item;
+      out_ << YAML::EndSeq;
+    } else if constexpr (std::is_same_v<T, double>) {
+      out_ << format_double(value);
+    } else {
+      out_ << value;
+    }
+  }
+
+  template <class S>
+  void section(const char* name, S& sub) {
+    out_ << YAML::Key << name << YAML::Value << YAML::BeginMap;
+    sub.visit(*this);
+    out_ << YAML::EndMap;
+  }
+
+ private:
+  // Shortest text that reads back as the same double, always with a '.' or 'e'
+  // so YAML keeps it a number.
+  static std::string format_double(double value) {
+    for (int precision = 6; precision <= 17; ++precision) {
+      std::ostringstream os;
+      os.precision(precision);
+      os << value;
+      if (std::stod(os.str()) == value) {
+        std::string text = os.str();
+        if (text.find_first_of(".en") == std::string::npos) text += ".0";
+        return text;
+      }
+    }
+    return std::to_string(value);
+  }
+  YAML::Emitter& out_;
+};
+
+class KeyLister {
+ public:
+  template <class T>
+  void field(const char* name, const T&, const char* help) {
+    keys.push_back({join_path(prefix_, name), TypeName<T>::value, help});
+  }
+  template <class S>
+  void section(const char* name, S& sub) {
+    const std::string saved = prefix_;
+    prefix_ = join_path(prefix_, name);
+    sub.visit(*this);
+    prefix_ = saved;
+  }
+  std::vector<KeyInfo> keys;
+
+ private:
+  std::string prefix_;
+};
+
+void read_document(Config& config, const YAML::Node& root, const std::string& source) {
+  if (!root || root.IsNull()) return;
+  if (!root.IsMap()) throw ConfigError(source + ": the top level must be a mapping of sections");
+  YamlReader reader(root, "", source);
+  config.visit(reader);
+  reader.reject_unknown();
+}
+
+}  // namespace
+
+void apply_override(Config& config, const std::string& text) {
+  const size_t eq = text.find('=');
+  const std::string key = eq == std::string::npos ? "" : text.substr(0, eq);
+  if (eq == std::string::npos || key.empty() || key.find_first_of(" \t") != std::string::npos) {
+    throw ConfigError("malformed override '" + text + "': expected dotted.key=value");
+  }
+  YAML::Node value;
+  try {
+    value = YAML::Load(text.substr(eq + 1));
+  } catch (const YAML::Exception& e) {
+    throw ConfigError("override '" + text + "': value is not valid YAML: " + e.msg);
+  }
+  // Build {a: {b: {c: value}}} and read it like a file: same type and key checks.
+  std::vector<std::string> parts;
+  std::stringstream stream(key);
+  for (std::string part; std::getline(stream, part, '.');) {
+    if (part.empty()) throw ConfigError("malformed override '" + text + "': empty key component");
+    parts.push_back(part);
+  }
+  YAML::Node doc = value;
+  for (auto it = parts.rbegin(); it != parts.rend(); ++it) {
+    YAML::Node parent(YAML::NodeType::Map);
+    parent[*it] = doc;
+    doc = parent;
+  }
+  read_document(config, doc, "override '" + text + "'");
+}
+
+Config load_config(const std::string& path, const std::vector<std::string>& overrides) {
+  Config config;
+  if (!path.empty()) {
+    std::ifstream file(path);
+    if (!file) throw ConfigError(path + ": cannot open config file");
+    YAML::Node root;
+    try {
+      root = YAML::Load(file);
+    } catch (const YAML::ParserException& e) {
+      throw ConfigError(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+    }
+    read_document(config, root, path);
+  }
+  for (const std::string& text : overrides) apply_override(config, text);
+  config.validate();
+  return config;
+}
+
+std::string to_yaml(const Config& config) {
+  YAML::Emitter out;
+  out << YAML::BeginMap;
+  YamlWriter writer(out);
+  const_cast<Config&>(config).visit(writer);  // the writer only reads
+  out << YAML::EndMap;
+  return std::string(out.c_str()) + "\n";
+}
+
+std::vector<KeyInfo> list_keys() {
+  Config defaults;
+  KeyLister lister;
+  defaults.visit(lister);
+  return lister.keys;
+}
+
+void Config::validate() const {
+  const Validator root;
+  data.validate(root.section("data"));
+  model.validate(root.section("model"));
+  train.validate(root.section("train"));
+  distill.validate(root.section("distill"));
+  cache.validate(root.section("cache"));
+  optim.validate(root.section("optim"));
+  checkpoint.validate(root.section("checkpoint"));
+  distributed.validate(root.section("distributed"));
+  monitoring.validate(root.section("monitoring"));
+  eval.validate(root.section("eval"));
+
+  // Cross-area checks.
+  const Validator m = root.section("model");
+  m.require(model.encoder.embed_dim == model.decoder.dim, "decoder.dim",
+            "must equal model.encoder.embed_dim (goal patches and memory tokens share the width)",
+            model.decoder.dim);
+  m.require(model.student.dim % model.decoder.dim == 0, "student.dim",
+            "must be a multiple of model.decoder.dim (memory is reshaped into decoder tokens)",
+            model.student.dim);
+  m.require(model.teacher.dim % model.decoder.dim == 0, "teacher.dim",
+            "must be a multiple of model.decoder.dim", model.teacher.dim);
+  m.require(model.teacher.dim == model.student.dim, "teacher.dim",
+            "must equal model.student.dim (bottleneck and memory are distilled value by value)",
+            model.teacher.dim);
+  m.require(model.teacher.tokens == model.student.slots, "teacher.tokens",
+            "must equal model.student.slots", model.teacher.tokens);
+  m.require(data.image_size % model.encoder.patch_size == 0, "encoder.patch_size",
+            "must divide data.image_size", model.encoder.patch_size);
+  root.section("distill").require(distill.bptt == 0 || distill.bptt <= distill.max_len, "bptt",
+                                  "must be 0 or <= distill.max_len", distill.bptt);
+  root.section("optim").require(optim.warmup_epochs < static_cast<double>(train.epochs), "warmup_epochs",
+                                "must be < train.epochs", optim.warmup_epochs);
+  root.section("cache").require(cache.stride <= distill.min_len / distill.segments, "stride",
+                                "must be <= distill.min_len / distill.segments (the shortest segment)",
+                                cache.stride);
+}
+
+}  // namespace chimera::config

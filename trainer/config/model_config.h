@@ -1,0 +1,167 @@
+#pragma once
+// Model sizes (`model.*`): encoder, student, teacher, decoder. Defaults = paper.
+// Each struct lists its fields once in `visit` (YAML read/write, overrides and
+// key listing all reuse it) and checks itself in `validate`; cross-area checks
+// live in Config::validate (config.cpp).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "trainer/config/validator.h"
+
+namespace chimera::config {
+
+struct EncoderConfig {
+  int64_t embed_dim = 384;
+  int64_t depth = 12;
+  int64_t heads = 6;
+  double mlp_ratio = 4.0;
+  int64_t patch_size = 14;
+  int64_t pos_grid = 37;  // positional embedding stored at 37x37 (DINOv2), resized to the input grid
+  double layerscale_init = 1.0;
+  int64_t patch_proj_dim = 64;  // each patch token 384 -> 64
+  int64_t odom_dim = 64;        // odometry MLP 7 -> 64
+  std::string weights = "";     // optional DINOv2 state dict (torch.save) to initialise from
+  bool freeze = false;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("embed_dim", embed_dim, "ViT embedding width");
+    v.field("depth", depth, "ViT blocks");
+    v.field("heads", heads, "ViT attention heads");
+    v.field("mlp_ratio", mlp_ratio, "ViT MLP hidden / embed");
+    v.field("patch_size", patch_size, "ViT patch size in pixels");
+    v.field("pos_grid", pos_grid, "side of the stored positional-embedding grid");
+    v.field("layerscale_init", layerscale_init, "LayerScale initial gamma");
+    v.field("patch_proj_dim", patch_proj_dim, "per-patch projection width of the observation token");
+    v.field("odom_dim", odom_dim, "odometry embedding width");
+    v.field("weights", weights, "DINOv2 state dict to load (empty = random init)");
+    v.field("freeze", freeze, "freeze the frame encoder");
+  }
+  void validate(const Validator& c) const {
+    c.positive("embed_dim", embed_dim);
+    c.positive("depth", depth);
+    c.positive("heads", heads);
+    c.require(heads > 0 && embed_dim % heads == 0, "heads", "must divide encoder.embed_dim", heads);
+    c.positive("mlp_ratio", mlp_ratio);
+    c.positive("patch_size", patch_size);
+    c.positive("pos_grid", pos_grid);
+    c.positive("patch_proj_dim", patch_proj_dim);
+    c.positive("odom_dim", odom_dim);
+  }
+};
+
+struct StudentConfig {
+  std::string kind = "kinaema";
+  int64_t slots = 20;  // B
+  int64_t dim = 3072;  // E
+  int64_t layers = 3;
+  int64_t heads = 24;
+  double mlp_ratio = 4.0;
+  int64_t gru_layers = 3;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("kind", kind, "memory architecture (kinaema)");
+    v.field("slots", slots, "memory slots B");
+    v.field("dim", dim, "slot width E");
+    v.field("layers", layers, "self-attention layers over the slots");
+    v.field("heads", heads, "attention heads");
+    v.field("mlp_ratio", mlp_ratio, "MLP hidden / dim");
+    v.field("gru_layers", gru_layers, "stacked GRU cells of the shared gate");
+  }
+  void validate(const Validator& c) const {
+    c.one_of("kind", kind, {"kinaema"});
+    c.positive("slots", slots);
+    c.positive("dim", dim);
+    c.positive("layers", layers);
+    c.positive("heads", heads);
+    c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.student.dim", heads);
+    c.positive("mlp_ratio", mlp_ratio);
+    c.positive("gru_layers", gru_layers);
+  }
+};
+
+struct TeacherConfig {
+  bool bottleneck = true;
+  int64_t tokens = 20;  // B bottleneck tokens
+  int64_t dim = 3072;
+  int64_t layers = 7;
+  int64_t heads = 24;
+  double mlp_ratio = 4.0;
+  bool causal = false;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("bottleneck", bottleneck, "LBHT (true) or plain History Transformer (false)");
+    v.field("tokens", tokens, "bottleneck tokens B");
+    v.field("dim", dim, "token width E");
+    v.field("layers", layers, "transformer layers");
+    v.field("heads", heads, "attention heads");
+    v.field("mlp_ratio", mlp_ratio, "MLP hidden / dim");
+    v.field("causal", causal, "causal attention (ablation; the paper's teacher is non-causal)");
+  }
+  void validate(const Validator& c) const {
+    c.positive("tokens", tokens);
+    c.positive("dim", dim);
+    c.positive("layers", layers);
+    c.positive("heads", heads);
+    c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.teacher.dim", heads);
+    c.positive("mlp_ratio", mlp_ratio);
+  }
+};
+
+struct DecoderConfig {
+  int64_t dim = 384;  // memory tokens are reshaped to this width (3072 -> 8 x 384)
+  int64_t blocks = 4;
+  int64_t heads = 6;
+  double mlp_ratio = 4.0;
+  int64_t head_hidden = 384;  // hidden width of the MLP on CLS
+  double mim_mask_ratio = 0.75;
+  int64_t mim_blocks = 2;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("dim", dim, "decoder token width (memory reshaped to it)");
+    v.field("blocks", blocks, "self-attention blocks after the cross-attention");
+    v.field("heads", heads, "attention heads");
+    v.field("mlp_ratio", mlp_ratio, "MLP hidden / dim");
+    v.field("head_hidden", head_hidden, "hidden width of the pose MLP on CLS");
+    v.field("mim_mask_ratio", mim_mask_ratio, "teacher MIM: fraction of query patches masked");
+    v.field("mim_blocks", mim_blocks, "teacher MIM decoder blocks");
+  }
+  void validate(const Validator& c) const {
+    c.positive("dim", dim);
+    c.positive("blocks", blocks);
+    c.positive("heads", heads);
+    c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.decoder.dim", heads);
+    c.positive("mlp_ratio", mlp_ratio);
+    c.positive("head_hidden", head_hidden);
+    c.require(mim_mask_ratio > 0.0 && mim_mask_ratio < 1.0, "mim_mask_ratio", "must be in (0, 1)",
+              mim_mask_ratio);
+    c.positive("mim_blocks", mim_blocks);
+  }
+};
+
+struct ModelConfig {
+  EncoderConfig encoder;
+  StudentConfig student;
+  TeacherConfig teacher;
+  DecoderConfig decoder;
+
+  template <class V>
+  void visit(V& v) {
+    v.section("encoder", encoder);
+    v.section("student", student);
+    v.section("teacher", teacher);
+    v.section("decoder", decoder);
+  }
+  void validate(const Validator& c) const {
+    encoder.validate(c.section("encoder"));
+    student.validate(c.section("student"));
+    teacher.validate(c.section("teacher"));
+    decoder.validate(c.section("decoder"));
+  }
+};
+
+}  // namespace chimera::config

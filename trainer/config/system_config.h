@@ -1,0 +1,81 @@
+#pragma once
+// Operational settings: `checkpoint.*`, `distributed.*`, `monitoring.*`.
+// Each struct lists its fields once in `visit` (YAML read/write, overrides and
+// key listing all reuse it) and checks itself in `validate`; cross-area checks
+// live in Config::validate (config.cpp).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "trainer/config/validator.h"
+
+namespace chimera::config {
+
+struct CheckpointConfig {
+  int64_t every_steps = 1000;
+  int64_t keep = 3;
+  bool async = false;
+  std::string resume = "";  // "" | auto | path
+
+  template <class V>
+  void visit(V& v) {
+    v.field("every_steps", every_steps, "save every k optimizer steps");
+    v.field("keep", keep, "complete checkpoints kept");
+    v.field("async", async, "write in a background thread");
+    v.field("resume", resume, "'' (fresh), auto (latest valid) or a checkpoint path");
+  }
+  void validate(const Validator& c) const {
+    c.positive("every_steps", every_steps);
+    c.positive("keep", keep);
+  }
+};
+
+struct DistributedConfig {
+  std::string backend = "auto";  // auto | nccl | mpi
+  double timeout_s = 600;
+  double bucket_mb = 25;
+  double first_bucket_mb = 1;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("backend", backend, "auto|nccl|mpi (auto: NCCL for CUDA tensors, MPI for CPU)");
+    v.field("timeout_s", timeout_s, "abort every rank if a collective takes longer");
+    v.field("bucket_mb", bucket_mb, "gradient bucket size");
+    v.field("first_bucket_mb", first_bucket_mb, "size of the first (last-produced) bucket");
+  }
+  void validate(const Validator& c) const {
+    c.one_of("backend", backend, {"auto", "nccl", "mpi"});
+    c.positive("timeout_s", timeout_s);
+    c.positive("bucket_mb", bucket_mb);
+    c.positive("first_bucket_mb", first_bucket_mb);
+  }
+};
+
+struct MonitoringConfig {
+  bool enabled = true;
+  std::string bind = "127.0.0.1";
+  int64_t port = 9400;  // + local rank
+  bool next_free_port = false;
+  std::string sd_file = "";
+  std::string pushgateway = "";
+  double push_every_s = 0;
+  std::string job = "chimera";
+
+  template <class V>
+  void visit(V& v) {
+    v.field("enabled", enabled, "serve /metrics");
+    v.field("bind", bind, "exporter bind address");
+    v.field("port", port, "base port (each rank adds its local rank)");
+    v.field("next_free_port", next_free_port, "take the next free port instead of failing");
+    v.field("sd_file", sd_file, "Prometheus file-SD JSON written by rank 0");
+    v.field("pushgateway", pushgateway, "Pushgateway host:port (empty = off)");
+    v.field("push_every_s", push_every_s, "push period (0 = only at the end)");
+    v.field("job", job, "value of the job label");
+  }
+  void validate(const Validator& c) const {
+    c.in_range<int64_t>("port", port, 1, 65535);
+    c.non_negative("push_every_s", push_every_s);
+  }
+};
+
+}  // namespace chimera::config

@@ -1,0 +1,162 @@
+#pragma once
+// Training settings: `train.*` (teacher + shared), `distill.*`, `cache.*`, `optim.*`.
+// Each struct lists its fields once in `visit` (YAML read/write, overrides and
+// key listing all reuse it) and checks itself in `validate`; cross-area checks
+// live in Config::validate (config.cpp).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "trainer/config/validator.h"
+
+namespace chimera::config {
+
+struct TrainConfig {
+  int64_t min_len = 50;
+  int64_t max_len = 400;
+  int64_t batch_size = 32;  // global, split over ranks
+  int64_t epochs = 600;
+  int64_t steps = 0;  // > 0 overrides epochs
+  int64_t queries = 16;  // query views per sequence (at the end of the prefix)
+  double rpe_weight = 1.0;
+  double mim_weight = 1.0;
+  bool bf16 = true;  // autocast on GPU; ignored on CPU
+  int64_t seed = 0;
+  int64_t log_every = 10;
+  int64_t max_bad_steps = 10;
+  double max_minutes = 0.0;  // > 0: checkpoint and exit cleanly before this wall time
+  std::string out = "runs/teacher";
+  std::string device = "auto";  // auto | cpu | cuda
+
+  template <class V>
+  void visit(V& v) {
+    v.field("min_len", min_len, "shortest training sequence T");
+    v.field("max_len", max_len, "longest training sequence T");
+    v.field("batch_size", batch_size, "global batch (split over ranks)");
+    v.field("epochs", epochs, "training epochs");
+    v.field("steps", steps, "optimizer steps (> 0 overrides epochs)");
+    v.field("queries", queries, "query views per sequence");
+    v.field("rpe_weight", rpe_weight, "weight of L_RPE");
+    v.field("mim_weight", mim_weight, "weight of L_MIM (teacher)");
+    v.field("bf16", bf16, "bf16 autocast on GPU");
+    v.field("seed", seed, "global seed");
+    v.field("log_every", log_every, "log every k steps");
+    v.field("max_bad_steps", max_bad_steps, "stop after this many NaN/Inf steps in a row");
+    v.field("max_minutes", max_minutes, "checkpoint and exit before this wall time (0 = off)");
+    v.field("out", out, "run directory");
+    v.field("device", device, "auto|cpu|cuda");
+  }
+  void validate(const Validator& c) const {
+    c.positive("min_len", min_len);
+    c.require(max_len >= min_len, "max_len", "must be >= train.min_len", max_len);
+    c.positive("batch_size", batch_size);
+    c.positive("epochs", epochs);
+    c.non_negative("steps", steps);
+    c.positive("queries", queries);
+    c.non_negative("rpe_weight", rpe_weight);
+    c.non_negative("mim_weight", mim_weight);
+    c.positive("log_every", log_every);
+    c.positive("max_bad_steps", max_bad_steps);
+    c.non_negative("max_minutes", max_minutes);
+    c.one_of("device", device, {"auto", "cpu", "cuda"});
+  }
+};
+
+struct DistillConfig {
+  int64_t min_len = 50;
+  int64_t max_len = 200;
+  int64_t segments = 4;  // N
+  double weight = 0.001;  // lambda
+  int64_t bptt = 0;  // detach memory every bptt steps; 0 = segment length
+  int64_t queries = 0;  // queries per segment; 0 = all 2 e_n (observed + alternative)
+  std::string teacher = "cache";  // cache | live
+  std::string teacher_checkpoint = "";
+  std::string cache = "";
+  int64_t epochs = 400;
+  std::string out = "runs/student";
+
+  template <class V>
+  void visit(V& v) {
+    v.field("min_len", min_len, "shortest student sequence T");
+    v.field("max_len", max_len, "longest student sequence T");
+    v.field("segments", segments, "distillation segments N");
+    v.field("weight", weight, "lambda of L_dist (0 = Kinaema baseline)");
+    v.field("bptt", bptt, "detach memory every bptt steps (0 = segment length)");
+    v.field("queries", queries, "queries per segment (0 = all observed + alternative)");
+    v.field("teacher", teacher, "cache|live: where the targets come from");
+    v.field("teacher_checkpoint", teacher_checkpoint, "frozen teacher checkpoint");
+    v.field("cache", cache, "teacher-target cache directory");
+    v.field("epochs", epochs, "training epochs");
+    v.field("out", out, "run directory");
+  }
+  void validate(const Validator& c) const {
+    c.positive("min_len", min_len);
+    c.require(max_len >= min_len, "max_len", "must be >= distill.min_len", max_len);
+    c.positive("segments", segments);
+    c.require(segments <= min_len, "segments", "must be <= distill.min_len", segments);
+    c.non_negative("weight", weight);
+    c.non_negative("bptt", bptt);
+    c.non_negative("queries", queries);
+    c.one_of("teacher", teacher, {"cache", "live"});
+    c.positive("epochs", epochs);
+  }
+};
+
+struct CacheConfig {
+  std::string out = "runs/cache";
+  int64_t stride = 10;  // segment ends lie on multiples of the stride
+  std::string dtype = "float16";  // float32 | float16 | bfloat16
+  int64_t compression = 0;
+  int64_t prefix_batch = 8;  // prefixes per teacher forward
+
+  template <class V>
+  void visit(V& v) {
+    v.field("out", out, "cache directory");
+    v.field("stride", stride, "segment-end grid");
+    v.field("dtype", dtype, "float32|float16|bfloat16 storage type");
+    v.field("compression", compression, "gzip level (0 = none)");
+    v.field("prefix_batch", prefix_batch, "prefixes per teacher forward");
+  }
+  void validate(const Validator& c) const {
+    c.positive("stride", stride);
+    c.one_of("dtype", dtype, {"float32", "float16", "bfloat16"});
+    c.in_range<int64_t>("compression", compression, 0, 9);
+    c.positive("prefix_batch", prefix_batch);
+  }
+};
+
+struct OptimConfig {
+  double lr = 1.5e-4;
+  double min_lr = 1e-8;
+  double beta1 = 0.9;
+  double beta2 = 0.99;
+  double eps = 1e-15;
+  double weight_decay = 0.05;
+  double warmup_epochs = 40;
+  double clip_norm = 1.0;
+
+  template <class V>
+  void visit(V& v) {
+    v.field("lr", lr, "peak learning rate");
+    v.field("min_lr", min_lr, "final learning rate of the cosine");
+    v.field("beta1", beta1, "AdamW beta1");
+    v.field("beta2", beta2, "AdamW beta2");
+    v.field("eps", eps, "AdamW epsilon");
+    v.field("weight_decay", weight_decay, "AdamW decoupled weight decay");
+    v.field("warmup_epochs", warmup_epochs, "linear warm-up length in epochs");
+    v.field("clip_norm", clip_norm, "global gradient-norm clip (0 = off)");
+  }
+  void validate(const Validator& c) const {
+    c.positive("lr", lr);
+    c.non_negative("min_lr", min_lr);
+    c.require(min_lr <= lr, "min_lr", "must be <= optim.lr", min_lr);
+    c.require(beta1 >= 0 && beta1 < 1, "beta1", "must be in [0, 1)", beta1);
+    c.require(beta2 >= 0 && beta2 < 1, "beta2", "must be in [0, 1)", beta2);
+    c.positive("eps", eps);
+    c.non_negative("weight_decay", weight_decay);
+    c.non_negative("warmup_epochs", warmup_epochs);
+    c.non_negative("clip_norm", clip_norm);
+  }
+};
+
+}  // namespace chimera::config
