@@ -4,5 +4,7 @@
 #include "trainer/config/data_config.h"
 #include "trainer/config/eval_config.h"
 #include "trainer/config/model_config.h"
-#include "trainer/config/system_config.h"
+#include "trainer/config/checkpoint_config.h"
+#include "trainer/config/distributed_config.h"
+#include "trainer/config/monitoring_config.h"
 #include "trainer/config/train_config.h"
