@@ -16,7 +16,7 @@ APT_PACKAGES=(
   libspdlog-dev libfmt-dev libcli11-dev
   prometheus shellcheck
 )
-PIP_PACKAGES=(h5py numpy matplotlib pytest)
+PIP_PACKAGES=(h5py numpy matplotlib pytest pyyaml)
 
 as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
 
@@ -39,7 +39,7 @@ if ! python3 -c "import torch, sys; sys.exit(0 if torch.__version__.split('+')[0
     pip_install "torch==$TORCH_VERSION"
   fi
 fi
-python3 -c "import h5py, numpy, matplotlib, pytest" 2>/dev/null || pip_install "${PIP_PACKAGES[@]}"
+python3 -c "import h5py, numpy, matplotlib, pytest, yaml" 2>/dev/null || pip_install "${PIP_PACKAGES[@]}"
 
 launcher=()
 command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)

@@ -165,17 +165,18 @@ class YamlWriter {
   }
 
  private:
-  // Shortest text that reads back as the same double, always with a '.' or 'e'
-  // so YAML keeps it a number.
+  // Shortest text that reads back as the same double.
   static std::string format_double(double value) {
     for (int precision = 6; precision <= 17; ++precision) {
       std::ostringstream os;
       os.precision(precision);
       os << value;
       if (std::stod(os.str()) == value) {
+        // YAML 1.1 readers (PyYAML) need a '.' in the mantissa to see a float.
         std::string text = os.str();
-        if (text.find_first_of(".en") == std::string::npos) text += ".0";
-        return text;
+        if (text.find_first_of("n") != std::string::npos || text.find('.') != std::string::npos) return text;
+        const size_t e = text.find('e');
+        return e == std::string::npos ? text + ".0" : text.insert(e, ".0");
       }
     }
     return std::to_string(value);
