@@ -23,6 +23,6 @@ distill:
 train:
   epochs: 400
 cache:
-  stride: 10
+  stride: 5
   dtype: float16
   out: runs/paper-cache

@@ -13,8 +13,9 @@ APT_PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git
   libhdf5-dev libyaml-cpp-dev prometheus-cpp-dev libcivetweb-dev
   libopenmpi-dev openmpi-bin libgtest-dev libgmock-dev
-  libspdlog-dev libfmt-dev libcli11-dev
-  prometheus shellcheck
+  libspdlog-dev libfmt-dev libcli11-dev libssl-dev nlohmann-json3-dev
+  prometheus prometheus-pushgateway shellcheck
+  slurmctld slurmd slurm-client munge  # tests/python/test_slurm_*.py: a real one-node SLURM
 )
 PIP_PACKAGES=(h5py numpy matplotlib pytest pyyaml)
 

@@ -309,8 +309,13 @@ void Config::validate() const {
                                   "must be 0 or <= distill.max_len", distill.bptt);
   root.section("optim").require(optim.warmup_epochs < static_cast<double>(train.epochs), "warmup_epochs",
                                 "must be < train.epochs", optim.warmup_epochs);
-  root.section("cache").require(cache.stride <= distill.min_len / distill.segments, "stride",
-                                "must be <= distill.min_len / distill.segments (the shortest segment)",
+  // The segment plan (trainer/segment_plan.h) needs one segment length on the
+  // stride grid between ceil(min_len / N) and max_len / N.
+  const int64_t shortest = (distill.min_len + distill.segments - 1) / distill.segments;
+  const int64_t first_on_grid = (shortest + cache.stride - 1) / cache.stride * cache.stride;
+  root.section("cache").require(first_on_grid <= distill.max_len / distill.segments, "stride",
+                                "leaves no segment length between ceil(distill.min_len / distill.segments) and "
+                                "distill.max_len / distill.segments",
                                 cache.stride);
 }
 

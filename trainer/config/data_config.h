@@ -26,6 +26,9 @@ struct DataConfig {
   double turn_deg = 5.0;    // test shift: 10
   double odometry_noise = 0.0;  // std of Gaussian noise on odometry translation (m) and angle (rad)
   int64_t image_size = 112;
+  double hfov_deg = 90.0;        // pinhole camera field of view (fx = fy = S/2 / tan(hfov/2))
+  double camera_height_m = 1.25;
+  double agent_radius_m = 0.15;  // collision radius of the exploring agent
   int64_t seed = 0;
   int64_t threads = 0;       // 0 = all cores
   int64_t compression = 0;   // gzip level for frames, 0 = none
@@ -50,6 +53,9 @@ struct DataConfig {
     v.field("turn_deg", turn_deg, "simulate: turn step in degrees (train 5, test shift 10)");
     v.field("odometry_noise", odometry_noise, "simulate: std of Gaussian odometry noise");
     v.field("image_size", image_size, "image side in pixels");
+    v.field("hfov_deg", hfov_deg, "simulate: horizontal field of view of the pinhole camera (degrees)");
+    v.field("camera_height_m", camera_height_m, "simulate: camera height above the floor (m)");
+    v.field("agent_radius_m", agent_radius_m, "simulate: collision radius of the agent (m)");
     v.field("seed", seed, "simulate: base seed");
     v.field("threads", threads, "simulate: render threads (0 = all cores)");
     v.field("compression", compression, "simulate: gzip level of image datasets (0 = none)");
@@ -60,7 +66,12 @@ struct DataConfig {
   }
   void validate(const Validator& c) const {
     c.one_of("split", split, {"train", "val", "test"});
-    c.positive("episodes", episodes);
+    c.in_range<int64_t>("episodes", episodes, 1, 1000000);
+    c.in_range<int64_t>("seed", seed, 0, 999999);
+    c.require(hfov_deg > 0 && hfov_deg < 170, "hfov_deg", "must be in (0, 170)", hfov_deg);
+    c.require(camera_height_m > 0 && camera_height_m < 2.5, "camera_height_m", "must be in (0, 2.5) (ceiling at 2.5 m)",
+              camera_height_m);
+    c.require(agent_radius_m > 0 && agent_radius_m <= 0.3, "agent_radius_m", "must be in (0, 0.3]", agent_radius_m);
     c.positive("episode_length", episode_length);
     c.non_negative("alt_per_episode", alt_per_episode);
     c.positive("alt_radius_m", alt_radius_m);

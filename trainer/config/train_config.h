@@ -104,7 +104,7 @@ struct DistillConfig {
 
 struct CacheConfig {
   std::string out = "runs/cache";
-  int64_t stride = 10;  // segment ends lie on multiples of the stride
+  int64_t stride = 5;  // segment lengths (and so every segment end) are multiples of the stride
   std::string dtype = "float16";  // float32 | float16 | bfloat16
   int64_t compression = 0;
   int64_t prefix_batch = 8;  // prefixes per teacher forward

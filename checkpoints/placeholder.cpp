@@ -1,1 +1,0 @@
-// Placeholder so the checkpoints library has a translation unit until its first module lands.

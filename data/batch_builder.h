@@ -1,0 +1,49 @@
+#pragma once
+// Assembles one Batch from a list of episodes (synchronously; BatchLoader runs
+// it on background threads).
+//
+// Sequence: T ~ U[min_len, max_len], clamped to the shortest episode of the
+// batch; each sample's window start ~ U[0, length − T] (0 if !random_window).
+// Query steps: with `segments` = N, the ends e_n = ceil(n·T/N) − 1, n = 1..N
+// (N = 1: the end of the sequence, the teacher's case).
+// Queries at step s, for a window starting at episode step w:
+//   observed: window frames 0..s, `observed_queries` of them drawn without
+//             replacement (−1 = all s+1);
+//   alternative: views seen within the window by step s — first_seen in [w, w+s],
+//             or first_seen < w and some window position 0..s within alt_radius_m
+//             (xz) of the view — `alt_queries` of them (−1 = as many as observed
+//             queries). Fewer eligible than asked: padded, valid = false.
+// Q = observed_queries + alt_queries when both are fixed (stable shapes), else the
+// batch maximum. Ground truth: models::relative_pose(pose[s], query pose).
+// Randomness comes only from `seed`: the same (episodes, seed) give the same batch.
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "data/batch.h"
+#include "data/episode_dataset.h"
+
+namespace chimera::data {
+
+struct BatchOptions {
+  int64_t min_len = 50, max_len = 200;
+  int64_t segments = 1;
+  int64_t observed_queries = -1;
+  int64_t alt_queries = -1;
+  bool random_window = true;
+};
+
+class BatchBuilder {
+ public:
+  BatchBuilder(std::shared_ptr<EpisodeDataset> dataset, BatchOptions options);
+  Batch build(const std::vector<int64_t>& episodes, uint64_t seed) const;
+  const BatchOptions& options() const { return options_; }
+  // The query steps for a sequence of length T.
+  std::vector<int64_t> query_steps(int64_t T) const;
+
+ private:
+  std::shared_ptr<EpisodeDataset> dataset_;
+  BatchOptions options_;
+};
+
+}  // namespace chimera::data

@@ -1,0 +1,79 @@
+#include "data/batch_loader.h"
+
+#include <chrono>
+
+#include "data/rng.h"
+
+namespace chimera::data {
+
+BatchLoader::BatchLoader(std::shared_ptr<EpisodeDataset> dataset, SamplerOptions sampler, BatchOptions batch,
+                         LoaderOptions loader, SamplerState start)
+    : sampler_(sampler), builder_(std::move(dataset), batch), options_(loader), start_(start) {
+  TORCH_CHECK(options_.threads >= 1 && options_.prefetch >= 1, "BatchLoader: threads and prefetch must be >= 1");
+  sampler_.batch(start_);  // validates the start state
+  for (int64_t t = 0; t < options_.threads; ++t) workers_.emplace_back([this] { work(); });
+}
+
+BatchLoader::~BatchLoader() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  for (auto& w : workers_) w.join();
+}
+
+void BatchLoader::work() {
+  for (;;) {
+    int64_t k;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      cv_.wait(lock, [&] { return stop_ || failure_ || claimed_ - consumed_ < options_.prefetch; });
+      if (stop_ || failure_) return;
+      k = claimed_++;
+    }
+    try {
+      const SamplerState s = sampler_.advance(start_, k);
+      const uint64_t seed = mix_seed(options_.seed, static_cast<uint64_t>(s.epoch), static_cast<uint64_t>(s.step),
+                                     static_cast<uint64_t>(sampler_.options().rank));
+      Batch b = builder_.build(sampler_.batch(s), seed);
+      std::lock_guard<std::mutex> lock(mutex_);
+      ready_.emplace(k, std::move(b));
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!failure_) failure_ = std::current_exception();
+    }
+    cv_.notify_all();
+  }
+}
+
+Batch BatchLoader::next() {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait(lock, [&] { return failure_ || ready_.count(consumed_); });
+  wait_last_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  wait_total_ += wait_last_;
+  if (!ready_.count(consumed_) && failure_) std::rethrow_exception(failure_);
+  Batch b = std::move(ready_[consumed_]);
+  ready_.erase(consumed_);
+  ++consumed_;
+  lock.unlock();
+  cv_.notify_all();
+  return b;
+}
+
+SamplerState BatchLoader::state() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return sampler_.advance(start_, consumed_);
+}
+
+double BatchLoader::data_wait_seconds() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return wait_total_;
+}
+double BatchLoader::last_data_wait_seconds() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return wait_last_;
+}
+
+}  // namespace chimera::data

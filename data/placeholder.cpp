@@ -1,1 +1,0 @@
-// Placeholder so the data library has a translation unit until its first module lands.

@@ -1,1 +1,0 @@
-// Placeholder so the launch library has a translation unit until its first module lands.

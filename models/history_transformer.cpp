@@ -1,0 +1,86 @@
+#include "models/history_transformer.h"
+
+#include "models/init.h"
+#include "models/timestep_embedding.h"
+
+namespace chimera::models {
+
+HistoryTransformerImpl::HistoryTransformerImpl(const HistoryTransformerOptions& o) : options(o) {
+  TORCH_CHECK(o.obs_dim > 0 && o.dim > 0 && o.layers > 0, "HistoryTransformer: obs_dim, dim, layers must be > 0");
+  TORCH_CHECK(o.heads > 0 && o.dim % o.heads == 0, "HistoryTransformer: heads (", o.heads, ") must divide dim (",
+              o.dim, ")");
+  TORCH_CHECK(o.dim % 2 == 0, "HistoryTransformer: dim must be even (sinusoidal embedding), got ", o.dim);
+  TORCH_CHECK(!o.bottleneck || o.tokens > 0, "HistoryTransformer: tokens must be > 0 with a bottleneck");
+  input_proj_ = register_module("input_proj", make_linear(o.obs_dim, o.dim));
+  if (o.bottleneck) {
+    bottleneck_tokens_ = register_parameter("bottleneck_tokens", torch::zeros({o.tokens, o.dim}));
+    trunc_normal_(bottleneck_tokens_);
+  }
+  blocks_ = register_module("blocks", torch::nn::ModuleList());
+  for (int64_t i = 0; i < o.layers; ++i) {
+    blocks_->push_back(TransformerBlock(TransformerBlockOptions{o.dim, o.heads, o.mlp_ratio, 0.0, 1e-6}));
+  }
+  norm_ = register_module("norm", make_layer_norm(o.dim));
+}
+
+HistoryTransformerOutput HistoryTransformerImpl::forward(const torch::Tensor& obs, const torch::Tensor& lengths,
+                                                         int64_t first_step) {
+  TORCH_CHECK(obs.dim() == 3 && obs.size(2) == options.obs_dim, "HistoryTransformer: obs must be (B, T, ",
+              options.obs_dim, "), got ", obs.sizes());
+  const int64_t b = obs.size(0), t = obs.size(1), e = options.dim;
+  TORCH_CHECK(t > 0, "HistoryTransformer: empty sequence");
+  const auto dev = obs.device();
+  auto steps = torch::arange(first_step, first_step + t, torch::TensorOptions().dtype(torch::kLong).device(dev));
+  auto x = input_proj_(obs) + sinusoidal_embedding(steps, e, options.timestep_base).to(obs.dtype());  // (B, T, E)
+
+  torch::Tensor frame_valid;  // (B, T)
+  if (lengths.defined()) {
+    TORCH_CHECK(lengths.dim() == 1 && lengths.size(0) == b, "HistoryTransformer: lengths must be (B=", b, "), got ",
+                lengths.sizes());
+    auto len = lengths.to(dev, torch::kLong);
+    frame_valid = steps.sub(first_step).unsqueeze(0) < len.unsqueeze(1);
+  } else {
+    frame_valid = torch::ones({b, t}, torch::TensorOptions().dtype(torch::kBool).device(dev));
+  }
+
+  const int64_t s = options.bottleneck ? options.tokens : 0;
+  if (s > 0) x = torch::cat({x, bottleneck_tokens_.unsqueeze(0).expand({b, s, e}).to(x.dtype())}, 1);
+  const int64_t l = t + s;
+
+  AttentionMask mask;
+  auto bool_opts = torch::TensorOptions().dtype(torch::kBool).device(dev);
+  mask.key_valid = s > 0 ? torch::cat({frame_valid, torch::ones({b, s}, bool_opts)}, 1) : frame_valid;
+  if (options.causal) {
+    if (s == 0) {
+      mask.causal = true;
+    } else {
+      // Frames: causal among frames, never see bottleneck tokens. Bottleneck rows: everything.
+      auto allowed = torch::ones({l, l}, bool_opts);
+      allowed.narrow(0, 0, t).copy_(torch::cat({torch::ones({t, t}, bool_opts).tril(), torch::zeros({t, s}, bool_opts)}, 1));
+      mask.allowed = allowed.unsqueeze(0);
+    }
+  } else if (!lengths.defined()) {
+    mask.key_valid = torch::Tensor();  // nothing to mask: lets SDPA pick the flash kernel
+  }
+  for (const auto& block : *blocks_) x = block->as<TransformerBlock>()->forward(x, mask);
+  x = norm_(x);
+
+  HistoryTransformerOutput out;
+  out.frames = x.narrow(1, 0, t);
+  out.frame_valid = frame_valid;
+  if (s > 0) out.bottleneck = x.narrow(1, t, s);
+  return out;
+}
+
+torch::Tensor HistoryTransformerImpl::bottleneck(const torch::Tensor& obs, const torch::Tensor& lengths) {
+  TORCH_CHECK(options.bottleneck, "HistoryTransformer::bottleneck: this is a History Transformer without bottleneck");
+  return forward(obs, lengths).bottleneck;
+}
+
+MemoryTokens HistoryTransformerImpl::memory(const torch::Tensor& obs, const torch::Tensor& lengths) {
+  auto out = forward(obs, lengths);
+  if (options.bottleneck) return MemoryTokens{out.bottleneck, {}};
+  return MemoryTokens{out.frames, out.frame_valid};
+}
+
+}  // namespace chimera::models

@@ -1,0 +1,47 @@
+#pragma once
+// Kinaema recurrent memory (the student's update function), DESIGN.md §4:
+//   M^c_b   = correction([M_{t-1,b} + e_b, õ_t])            (E + obs_dim -> E per slot)
+//   M~      = norm(blocks(M^c))                             (pre-LN self-attention over the B slots)
+//   M_{t,b} = gate(input = M~_b, hidden = M_{t-1,b})       (stack of GRU cells shared by all slots)
+// Parameters: memory0 (S, E) = M_0, slot_embed (S, E) = e_b, correction, blocks.{i}, norm, gate.
+// The update costs O(1) in t: it sees only M_{t-1} and õ_t.
+#include <torch/torch.h>
+
+#include "models/gru_gate.h"
+#include "models/transformer_block.h"
+
+namespace chimera::models {
+
+struct KinaemaOptions {
+  int64_t obs_dim = 4160;
+  int64_t slots = 20;  // B
+  int64_t dim = 3072;  // E
+  int64_t layers = 3;
+  int64_t heads = 24;
+  double mlp_ratio = 4.0;
+  int64_t gru_layers = 3;
+};
+
+class KinaemaImpl : public torch::nn::Module {
+ public:
+  explicit KinaemaImpl(const KinaemaOptions& options);
+
+  // The learned M_0 for a batch: (B, S, E) (an expanded view; do not write into it).
+  torch::Tensor init_memory(int64_t batch) const;
+  // memory (B, S, E), obs_token (B, obs_dim) -> (B, S, E)
+  torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token);
+  torch::Tensor forward(const torch::Tensor& memory, const torch::Tensor& obs_token) {
+    return update(memory, obs_token);
+  }
+
+  KinaemaOptions options;
+  torch::Tensor memory0_;     // (S, E)
+  torch::Tensor slot_embed_;  // (S, E)
+  torch::nn::Linear correction_{nullptr};  // (E + obs_dim) -> E; input laid out [memory slot, õ_t]
+  torch::nn::ModuleList blocks_{nullptr};
+  torch::nn::LayerNorm norm_{nullptr};
+  GruGate gate_{nullptr};
+};
+TORCH_MODULE(Kinaema);
+
+}  // namespace chimera::models

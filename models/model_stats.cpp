@@ -1,0 +1,76 @@
+#include "models/model_stats.h"
+
+namespace chimera::models {
+
+int64_t count_parameters(const torch::nn::Module& module, bool trainable_only) {
+  int64_t n = 0;
+  for (const auto& p : module.parameters(/*recurse=*/true)) {
+    if (!trainable_only || p.requires_grad()) n += p.numel();
+  }
+  return n;
+}
+
+std::vector<ParameterCount> parameter_breakdown(const torch::nn::Module& module) {
+  std::vector<ParameterCount> out;
+  int64_t own = 0;
+  for (const auto& p : module.parameters(/*recurse=*/false)) own += p.numel();
+  for (const auto& child : module.named_children()) {
+    out.push_back({child.key(), count_parameters(*child.value())});
+  }
+  if (own > 0) out.push_back({"(own)", own});
+  return out;
+}
+
+namespace {
+double d(int64_t v) { return static_cast<double>(v); }
+double linear(int64_t tokens, int64_t in, int64_t out) { return 2.0 * d(tokens) * d(in) * d(out); }
+double attn_core(int64_t lq, int64_t lk, int64_t dim) { return 4.0 * d(lq) * d(lk) * d(dim); }  // QK^T + AV
+}  // namespace
+
+double transformer_block_flops(int64_t dim, int64_t tokens, double mlp_ratio) {
+  const auto hidden = static_cast<int64_t>(d(dim) * mlp_ratio);
+  return linear(tokens, dim, 3 * dim) + attn_core(tokens, tokens, dim) + linear(tokens, dim, dim) +
+         linear(tokens, dim, hidden) + linear(tokens, hidden, dim);
+}
+
+double vit_flops(const ViTOptions& o) {
+  const int64_t p = o.num_patches();
+  return linear(p, 3 * o.patch_size * o.patch_size, o.embed_dim) +
+         d(o.depth) * transformer_block_flops(o.embed_dim, 1 + p, o.mlp_ratio);
+}
+
+double observation_encoder_flops(const ObservationEncoderOptions& o) {
+  return vit_flops(o.vit) + linear(o.vit.num_patches(), o.vit.embed_dim, o.patch_proj_dim) +
+         linear(1, o.odom_in, o.odom_dim) + linear(1, o.odom_dim, o.odom_dim);
+}
+
+double kinaema_update_flops(const KinaemaOptions& o) {
+  const double correction = linear(o.slots, o.dim, o.dim) + linear(1, o.obs_dim, o.dim);
+  const double blocks = d(o.layers) * transformer_block_flops(o.dim, o.slots, o.mlp_ratio);
+  const double gate = d(o.gru_layers) * (linear(o.slots, o.dim, 3 * o.dim) * 2.0);  // W_ih x + W_hh h
+  return correction + blocks + gate;
+}
+
+double history_transformer_flops(const HistoryTransformerOptions& o, int64_t frames) {
+  const int64_t tokens = frames + (o.bottleneck ? o.tokens : 0);
+  return linear(frames, o.obs_dim, o.dim) + d(o.layers) * transformer_block_flops(o.dim, tokens, o.mlp_ratio);
+}
+
+double pose_decoder_flops(const PoseDecoderOptions& o, int64_t memory_tokens, int64_t queries) {
+  const int64_t p = o.goal_encoder.num_patches(), dm = o.dim;
+  const int64_t keys = memory_tokens * (o.memory_dim / dm);
+  const double per_query = vit_flops(o.goal_encoder) + linear(p, dm, dm) + attn_core(p, keys, dm) +
+                           linear(p, dm, dm) + d(o.blocks) * transformer_block_flops(dm, 1 + p, o.mlp_ratio) +
+                           linear(1, dm, o.head_hidden) + linear(1, o.head_hidden, o.out_dim);
+  return linear(keys, dm, 2 * dm) + d(queries) * per_query;
+}
+
+double mim_head_flops(const MimHeadOptions& o, int64_t patches, int64_t memory_tokens, int64_t queries) {
+  const int64_t dm = o.dim, keys = memory_tokens * (o.memory_dim / dm);
+  const double per_query = linear(patches, dm, dm) + attn_core(patches, keys, dm) + linear(patches, dm, dm) +
+                           d(o.blocks) * transformer_block_flops(dm, patches, o.mlp_ratio) +
+                           linear(patches, dm, o.patch_size * o.patch_size * o.channels);
+  return linear(keys, dm, 2 * dm) + d(queries) * per_query;
+}
+
+}  // namespace chimera::models

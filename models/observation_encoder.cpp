@@ -1,0 +1,35 @@
+#include "models/observation_encoder.h"
+
+#include "models/init.h"
+
+namespace chimera::models {
+
+ObservationEncoderImpl::ObservationEncoderImpl(const ObservationEncoderOptions& o) : options(o) {
+  TORCH_CHECK(o.patch_proj_dim > 0 && o.odom_in > 0 && o.odom_dim > 0,
+              "ObservationEncoder: patch_proj_dim, odom_in, odom_dim must be > 0");
+  vit_ = register_module("vit", ViT(o.vit));
+  patch_proj_ = register_module("patch_proj", make_linear(o.vit.embed_dim, o.patch_proj_dim));
+  odom_mlp_ = register_module("odom_mlp", Mlp(MlpOptions{o.odom_in, o.odom_dim, o.odom_dim}));
+}
+
+torch::Tensor ObservationEncoderImpl::forward(const torch::Tensor& images, const torch::Tensor& odometry) {
+  TORCH_CHECK(odometry.dim() == 2 && odometry.size(0) == images.size(0) && odometry.size(1) == options.odom_in,
+              "ObservationEncoder: odometry must be (N=", images.size(0), ", ", options.odom_in, "), got ",
+              odometry.sizes());
+  auto patches = patch_proj_(vit_(images));  // (N, P, patch_proj_dim)
+  auto x = patches.flatten(1);               // (N, P * patch_proj_dim)
+  auto u = odom_mlp_(odometry.to(x.dtype()));  // (N, odom_dim)
+  return torch::cat({x, u}, 1);
+}
+
+torch::Tensor ObservationEncoderImpl::encode_sequence(const torch::Tensor& images, const torch::Tensor& odometry) {
+  TORCH_CHECK(images.dim() == 5 && odometry.dim() == 3 && images.size(0) == odometry.size(0) &&
+                  images.size(1) == odometry.size(1),
+              "ObservationEncoder: expected images (B, T, 3, H, W) and odometry (B, T, 7), got ", images.sizes(),
+              " and ", odometry.sizes());
+  const int64_t b = images.size(0), t = images.size(1);
+  auto out = forward(images.flatten(0, 1), odometry.flatten(0, 1));
+  return out.view({b, t, out.size(1)});
+}
+
+}  // namespace chimera::models

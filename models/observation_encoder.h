@@ -1,0 +1,41 @@
+#pragma once
+// Observation encoder (student and teacher each own one):
+//   õ_t = [ patch_proj(ViT(x_t)) flattened (P * patch_proj_dim),  odom_mlp(u_t) (odom_dim) ]
+// Paper sizes: 64 patches x 64 + 64 = 4160.
+//   images (N, 3, H, W) ImageNet-normalised, odometry (N, 7) = t (3) + unit quaternion (w, x, y, z)
+//   -> (N, out_dim())
+// Submodules: vit (ViT-S/14, DINOv2 names), patch_proj (Linear D -> patch_proj_dim),
+// odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim).
+#include <torch/torch.h>
+
+#include "models/mlp.h"
+#include "models/vit.h"
+
+namespace chimera::models {
+
+struct ObservationEncoderOptions {
+  ViTOptions vit;
+  int64_t patch_proj_dim = 64;
+  int64_t odom_in = 7;
+  int64_t odom_dim = 64;
+
+  int64_t out_dim() const { return vit.num_patches() * patch_proj_dim + odom_dim; }
+};
+
+class ObservationEncoderImpl : public torch::nn::Module {
+ public:
+  explicit ObservationEncoderImpl(const ObservationEncoderOptions& options);
+
+  // images (N, 3, H, W), odometry (N, 7) -> (N, out_dim)
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& odometry);
+  // images (B, T, 3, H, W), odometry (B, T, 7) -> (B, T, out_dim); one batched ViT call over B*T.
+  torch::Tensor encode_sequence(const torch::Tensor& images, const torch::Tensor& odometry);
+
+  ObservationEncoderOptions options;
+  ViT vit_{nullptr};
+  torch::nn::Linear patch_proj_{nullptr};
+  Mlp odom_mlp_{nullptr};
+};
+TORCH_MODULE(ObservationEncoder);
+
+}  // namespace chimera::models

@@ -1,0 +1,38 @@
+#include "models/teacher_model.h"
+
+namespace chimera::models {
+
+TeacherModelImpl::TeacherModelImpl(const TeacherModelOptions& o) : options(o) {
+  TORCH_CHECK(o.transformer.obs_dim == o.obs.out_dim(), "TeacherModel: transformer.obs_dim (", o.transformer.obs_dim,
+              ") must equal the observation token width (", o.obs.out_dim(), ")");
+  TORCH_CHECK(o.decoder.memory_dim == o.transformer.dim && o.mim.memory_dim == o.transformer.dim,
+              "TeacherModel: decoder and MIM memory_dim must equal transformer.dim (", o.transformer.dim, ")");
+  TORCH_CHECK(o.decoder.goal_encoder.mask_token, "TeacherModel: the goal encoder needs a mask_token for MIM");
+  TORCH_CHECK(o.mim.dim == o.decoder.dim && o.mim.patch_size == o.decoder.goal_encoder.patch_size,
+              "TeacherModel: MIM head dim/patch_size must match the goal encoder");
+  TORCH_CHECK(o.mim_mask_ratio > 0.0 && o.mim_mask_ratio < 1.0, "TeacherModel: mim_mask_ratio must be in (0, 1)");
+  obs_encoder_ = register_module("obs_encoder", ObservationEncoder(o.obs));
+  transformer_ = register_module("transformer", HistoryTransformer(o.transformer));
+  decoder_ = register_module("decoder", PoseDecoder(o.decoder));
+  mim_head_ = register_module("mim_head", MimHead(o.mim));
+}
+
+torch::Tensor TeacherModelImpl::mim(const MemoryTokens& memory, const torch::Tensor& goal_images,
+                                    const torch::Tensor& mask) {
+  TORCH_CHECK(goal_images.dim() == 5, "TeacherModel::mim: goal_images must be (B, Q, 3, H, W), got ", goal_images.sizes());
+  const int64_t b = goal_images.size(0), q = goal_images.size(1);
+  TORCH_CHECK(mask.dim() == 3 && mask.size(0) == b && mask.size(1) == q, "TeacherModel::mim: mask must be (B=", b,
+              ", Q=", q, ", P), got ", mask.sizes());
+  auto tokens = decoder_->goal_encoder_->forward(goal_images.flatten(0, 1), mask.flatten(0, 1));  // (B*Q, P, D)
+  tokens = tokens.view({b, q, tokens.size(1), tokens.size(2)});
+  return mim_head_->forward(memory.tokens, tokens, memory.valid);
+}
+
+torch::Tensor TeacherModelImpl::mim_mask(const torch::Tensor& goal_images) const {
+  TORCH_CHECK(goal_images.dim() == 5, "TeacherModel::mim_mask: goal_images must be (B, Q, 3, H, W)");
+  const int64_t b = goal_images.size(0), q = goal_images.size(1), p = options.decoder.goal_encoder.patch_size;
+  const int64_t patches = (goal_images.size(3) / p) * (goal_images.size(4) / p);
+  return random_patch_mask(b * q, patches, options.mim_mask_ratio, goal_images.device()).view({b, q, patches});
+}
+
+}  // namespace chimera::models

@@ -1,1 +1,0 @@
-// Placeholder so the monitoring library has a translation unit until its first module lands.

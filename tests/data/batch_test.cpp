@@ -1,0 +1,158 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "data/batch_loader.h"
+#include "data/image_norm.h"
+#include "models/pose.h"
+#include "test_util.h"
+
+namespace chimera::data {
+namespace {
+
+class BatchTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = testing::temp_dir("batch");
+    auto o = testing::tiny_options(dir_ + "/train.h5", "train", 5);
+    simulate_split(o);
+    dataset_ = std::make_shared<EpisodeDataset>(o.out);
+  }
+  static void TearDownTestSuite() {
+    dataset_.reset();
+    testing::remove_tree(dir_);
+  }
+  static std::string dir_;
+  static std::shared_ptr<EpisodeDataset> dataset_;
+};
+std::string BatchTest::dir_;
+std::shared_ptr<EpisodeDataset> BatchTest::dataset_;
+
+TEST(ImageNorm, RoundTripAndValues) {
+  auto u8 = torch::randint(0, 256, {2, 5, 4, 3}, torch::kUInt8);
+  auto x = normalize_images(u8);
+  EXPECT_EQ(x.sizes(), (std::vector<int64_t>{2, 3, 5, 4}));
+  EXPECT_TRUE(torch::equal(denormalize_images(x), u8));
+  auto white = normalize_images(torch::full({1, 1, 3}, 255, torch::kUInt8));
+  EXPECT_NEAR(white[0][0][0].item<float>(), (1 - 0.485) / 0.229, 1e-5);
+}
+
+TEST_F(BatchTest, ShapesAndGroundTruth) {
+  BatchOptions bo;
+  bo.min_len = 10;
+  bo.max_len = 20;
+  bo.segments = 4;
+  bo.observed_queries = 3;
+  bo.alt_queries = 2;
+  BatchBuilder builder(dataset_, bo);
+  const Batch b = builder.build({0, 3, 4}, 123);
+  const int64_t T = b.length;
+  ASSERT_GE(T, 10);
+  ASSERT_LE(T, 20);
+  EXPECT_EQ(b.rgb.sizes(), (std::vector<int64_t>{3, T, 3, 28, 28}));
+  EXPECT_EQ(b.odometry.sizes(), (std::vector<int64_t>{3, T, 7}));
+  EXPECT_EQ(b.poses.sizes(), (std::vector<int64_t>{3, T, 7}));
+  EXPECT_TRUE(torch::allclose(b.odometry.select(1, 0), models::identity_pose({3}, torch::kFloat32)));
+  ASSERT_EQ(b.queries.size(), 4u);
+  EXPECT_EQ(b.queries.back().step, T - 1);
+  for (const auto& q : b.queries) {
+    EXPECT_EQ(q.images.sizes(), (std::vector<int64_t>{3, 5, 3, 28, 28}));
+    EXPECT_EQ(q.translation.sizes(), (std::vector<int64_t>{3, 5, 3}));
+    EXPECT_EQ(q.rotation.sizes(), (std::vector<int64_t>{3, 5, 3, 3}));
+    for (int64_t s = 0; s < 3; ++s)
+      for (int64_t k = 0; k < 5; ++k) {
+        if (!q.valid[s][k].item<bool>()) continue;
+        const int64_t f = q.frame_index[s][k].item<int64_t>();
+        if (!q.is_alt[s][k].item<bool>()) {
+          ASSERT_GE(f, 0);
+          ASSERT_LE(f, q.step);
+          EXPECT_TRUE(torch::equal(q.images[s][k], b.rgb[s][f]));
+          auto rel = models::relative_pose(b.poses[s][q.step].to(torch::kFloat64), b.poses[s][f].to(torch::kFloat64));
+          EXPECT_TRUE(torch::allclose(q.translation[s][k].to(torch::kFloat64), rel.translation, 1e-4, 1e-4));
+        }
+      }
+  }
+  // A query of the current frame itself has the identity relative pose.
+  BatchOptions all = bo;
+  all.observed_queries = -1;
+  all.alt_queries = 0;
+  all.segments = 1;
+  const Batch c = BatchBuilder(dataset_, all).build({1}, 5);
+  const auto& q = c.queries[0];
+  EXPECT_EQ(q.images.size(1), c.length);
+  EXPECT_LT(q.translation[0][c.length - 1].abs().max().item<float>(), 1e-6);
+  EXPECT_TRUE(torch::allclose(q.rotation[0][c.length - 1], torch::eye(3), 1e-5, 1e-5));
+}
+
+TEST_F(BatchTest, AlternativeQueriesWereSeenByTheirStep) {
+  BatchOptions bo;
+  bo.min_len = 48;
+  bo.max_len = 48;
+  bo.random_window = false;
+  bo.segments = 3;
+  bo.observed_queries = 1;
+  bo.alt_queries = 8;
+  const Batch b = BatchBuilder(dataset_, bo).build({2}, 9);
+  int64_t file_local;
+  auto& file = dataset_->file_of(2, file_local);
+  auto first_seen = file.read_alt_first_seen(file_local);
+  auto alt_poses = file.read_alt_poses(file_local);
+  int64_t n_alt = 0;
+  for (const auto& q : b.queries)
+    for (int64_t k = 0; k < q.images.size(1); ++k) {
+      if (!q.valid[0][k].item<bool>() || !q.is_alt[0][k].item<bool>()) continue;
+      ++n_alt;
+      // Identify the view by its ground truth: some alt view with first_seen <= step matches.
+      bool found = false;
+      for (int64_t a = 0; a < alt_poses.size(0) && !found; ++a) {
+        auto rel = models::relative_pose(b.poses[0][q.step].to(torch::kFloat64), alt_poses[a].to(torch::kFloat64));
+        found = first_seen[a].item<int32_t>() <= q.step &&
+                torch::allclose(rel.translation.to(torch::kFloat32), q.translation[0][k], 1e-4, 1e-4);
+      }
+      EXPECT_TRUE(found);
+    }
+  EXPECT_GT(n_alt, 0);
+}
+
+TEST_F(BatchTest, LoaderIsDeterministicAndResumes) {
+  SamplerOptions so;
+  so.num_episodes = dataset_->num_episodes();
+  so.batch_size = 2;
+  so.seed = 3;
+  BatchOptions bo;
+  bo.min_len = 8;
+  bo.max_len = 16;
+  bo.observed_queries = 2;
+  bo.alt_queries = 2;
+  LoaderOptions lo;
+  lo.threads = 2;
+  lo.prefetch = 3;
+  lo.seed = 11;
+  std::vector<Batch> straight;
+  SamplerState saved;
+  {
+    BatchLoader loader(dataset_, so, bo, lo);
+    for (int k = 0; k < 7; ++k) {
+      if (k == 4) saved = loader.state();
+      straight.push_back(loader.next());
+    }
+    EXPECT_GE(loader.data_wait_seconds(), 0.0);
+  }
+  lo.threads = 1;
+  BatchLoader resumed(dataset_, so, bo, lo, saved);
+  for (int k = 4; k < 7; ++k) {
+    const Batch b = resumed.next();
+    EXPECT_EQ(b.episodes, straight[k].episodes);
+    EXPECT_EQ(b.starts, straight[k].starts);
+    EXPECT_TRUE(torch::equal(b.rgb, straight[k].rgb));
+    EXPECT_TRUE(torch::equal(b.queries[0].translation, straight[k].queries[0].translation));
+  }
+}
+
+TEST_F(BatchTest, LoaderSurfacesDataErrors) {
+  auto missing = std::make_shared<EpisodeDataset>(dir_ + "/nope.h5");
+  EXPECT_THROW(missing->num_episodes(), DataError);
+}
+
+}  // namespace
+}  // namespace chimera::data

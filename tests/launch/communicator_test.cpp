@@ -1,0 +1,206 @@
+// Collectives, signals and rank-0 helpers. Every test here runs at world size 1
+// (plain ctest) and under `mpirun -np 2/3` (tests/mpi_tests.cmake).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+
+#include "launch/rank_zero.h"
+#include "launch/signals.h"
+#include "launch/world.h"
+
+namespace chimera::launch {
+namespace {
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+// One CPU communicator for the whole binary (creating one is collective).
+Communicator& comm() {
+  static CommunicatorPtr c = [] {
+    CommunicatorOptions options;
+    options.timeout_s = 60;
+    return World::init({/*use_cuda=*/false}).new_communicator(options, torch::Device(torch::kCPU));
+  }();
+  return *c;
+}
+
+TEST(Communicator, MatchesTheWorld) {
+  auto& world = World::get();
+  EXPECT_EQ(comm().rank(), world.rank());
+  EXPECT_EQ(comm().size(), world.size());
+  EXPECT_EQ(comm().backend(), world.size() == 1 ? "local" : "mpi");
+  EXPECT_GE(world.local_rank(), 0);
+  EXPECT_LT(world.local_rank(), world.local_size());
+}
+
+TEST(Communicator, AllReduceSumAvgMaxMin) {
+  const int r = comm().rank(), n = comm().size();
+  // (2, 3): rank r holds r+1 everywhere, and r*10 + j in row 1.
+  auto make = [&] {
+    auto t = torch::full({2, 3}, static_cast<float>(r + 1));
+    t[1] = torch::arange(3).to(torch::kFloat) + 10.0f * r;
+    return t;
+  };
+  const float sum_r1 = n * (n + 1) / 2.0f;
+  auto t = make();
+  comm().all_reduce(t, ReduceOp::kSum);
+  EXPECT_TRUE(t[0].equal(torch::full({3}, sum_r1)));
+  EXPECT_TRUE(t[1].allclose(torch::arange(3).to(torch::kFloat) * n + 10.0f * n * (n - 1) / 2));
+
+  t = make();
+  comm().all_reduce(t, ReduceOp::kAvg);
+  EXPECT_TRUE(t[0].allclose(torch::full({3}, sum_r1 / n)));
+
+  t = make();
+  comm().all_reduce(t, ReduceOp::kMax);
+  EXPECT_TRUE(t[0].equal(torch::full({3}, static_cast<float>(n))));
+  t = make();
+  comm().all_reduce(t, ReduceOp::kMin);
+  EXPECT_TRUE(t[0].equal(torch::full({3}, 1.0f)));
+}
+
+TEST(Communicator, AllReduceOtherDtypesAndLayouts) {
+  const int r = comm().rank(), n = comm().size();
+  auto d = torch::full({5}, r + 0.5, torch::kDouble);
+  comm().all_reduce(d);
+  EXPECT_NEAR(d[0].item<double>(), n * (n - 1) / 2.0 + 0.5 * n, 1e-12);
+  auto l = torch::full({2}, static_cast<int64_t>(1) << 40, torch::kLong) * (r + 1);
+  comm().all_reduce(l);
+  EXPECT_EQ(l[1].item<int64_t>(), (static_cast<int64_t>(1) << 40) * n * (n + 1) / 2);
+  auto b = torch::full({4}, r + 1.0, torch::kBFloat16);
+  comm().all_reduce(b);
+  EXPECT_EQ(b[0].item<float>(), n * (n + 1) / 2.0f);
+  // A non-contiguous view is reduced in place too.
+  auto base = torch::full({3, 4}, static_cast<float>(r + 1));
+  auto column = base.select(1, 2);
+  comm().all_reduce(column);
+  EXPECT_FLOAT_EQ(base[1][2].item<float>(), n * (n + 1) / 2.0f);
+  EXPECT_FLOAT_EQ(base[1][1].item<float>(), r + 1.0f);
+}
+
+TEST(Communicator, AsyncCollectivesCompleteInOrder) {
+  const int n = comm().size();
+  const uint64_t first = comm().issued();
+  std::vector<torch::Tensor> ts;
+  std::vector<WorkPtr> works;
+  for (int k = 0; k < 6; ++k) {
+    ts.push_back(torch::full({1000}, static_cast<float>(k)));
+    works.push_back(comm().all_reduce_async(ts.back(), ReduceOp::kSum, "async " + std::to_string(k)));
+  }
+  for (int k = 0; k < 6; ++k) {
+    EXPECT_EQ(works[k]->seq(), first + k);
+    works[k]->wait();
+    EXPECT_TRUE(works[k]->is_completed());
+    EXPECT_TRUE(ts[k].equal(torch::full({1000}, static_cast<float>(k * n))));
+  }
+}
+
+TEST(Communicator, BroadcastFromEveryRoot) {
+  const int r = comm().rank(), n = comm().size();
+  for (int root = 0; root < n; ++root) {
+    auto t = torch::full({3, 2}, static_cast<float>(r * 100 + 7));
+    comm().broadcast(t, root);
+    EXPECT_TRUE(t.equal(torch::full({3, 2}, static_cast<float>(root * 100 + 7)))) << "root " << root;
+    auto h = torch::full({2}, r + 0.25, torch::kHalf);
+    comm().broadcast(h, root);
+    EXPECT_EQ(h[0].item<float>(), root + 0.25f);
+  }
+  auto t = torch::zeros({1});
+  EXPECT_THROW(comm().broadcast(t, n), CollectiveError);
+}
+
+TEST(Communicator, AllGatherStacksRanks) {
+  const int r = comm().rank(), n = comm().size();
+  auto mine = torch::tensor({static_cast<int64_t>(r), static_cast<int64_t>(r * r)});  // (2,)
+  auto all = comm().all_gather(mine);                                                 // (n, 2)
+  ASSERT_EQ(all.sizes(), (std::vector<int64_t>{n, 2}));
+  for (int p = 0; p < n; ++p) {
+    EXPECT_EQ(all[p][0].item<int64_t>(), p);
+    EXPECT_EQ(all[p][1].item<int64_t>(), p * p);
+  }
+  comm().barrier();
+}
+
+TEST(Communicator, MpiRefusesCudaTensorsWithAMessage) {
+  if (comm().size() == 1 || !torch::cuda::is_available()) GTEST_SKIP() << "needs MPI world > 1 and a GPU";
+  auto t = torch::zeros({1}, torch::kCUDA);
+  EXPECT_THROW(comm().all_reduce(t), CollectiveError);
+}
+
+TEST(Signals, SigtermAndSigusr1SetTheStopFlag) {
+  install_stop_handlers();
+  clear_stop_request();
+  EXPECT_FALSE(stop_requested());
+  std::raise(SIGUSR1);
+  EXPECT_TRUE(stop_requested());
+  EXPECT_EQ(stop_signal(), SIGUSR1);
+  clear_stop_request();
+  std::raise(SIGTERM);
+  EXPECT_EQ(stop_signal(), SIGTERM);
+  install_stop_handlers();  // the first SIGTERM reset it to the default
+  clear_stop_request();
+}
+
+TEST(Signals, AnyRankFlaggedAgreesAcrossRanks) {
+  const int r = comm().rank(), n = comm().size();
+  EXPECT_FALSE(any_rank_flagged(comm(), false));
+  EXPECT_TRUE(any_rank_flagged(comm(), r == n - 1));  // only the last rank saw the signal
+  EXPECT_TRUE(any_rank_flagged(comm(), true));
+}
+
+TEST(RankZero, OnlyRankZeroRuns) {
+  int calls = 0;
+  rank_zero_only(comm(), [&] { ++calls; });
+  rank_zero_only([&] { ++calls; });
+  EXPECT_EQ(calls, comm().rank() == 0 ? 2 : 0);
+  auto count = torch::full({1}, static_cast<float>(calls));
+  comm().all_reduce(count);
+  EXPECT_EQ(count.item<float>(), 2.0f);
+}
+
+TEST(RankZero, CheckedPropagatesRankZeroFailureToEveryRank) {
+  EXPECT_NO_THROW(rank_zero_checked(comm(), [] {}));
+  try {
+    rank_zero_checked(comm(), [] { throw std::runtime_error("disk full"); });
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_TRUE(contains(e.what(), "disk full"));
+    if (comm().rank() != 0) EXPECT_TRUE(contains(e.what(), "rank 0 failed"));
+  }
+  comm().barrier();  // still in step afterwards
+}
+
+#ifdef CHIMERA_STALL_PROBE
+// Runs stall_probe under a real mpirun: rank 1 sleeps in compute while the
+// others wait in all_reduce #1; with timeout_s = 3 they must abort the job,
+// naming rank 1 and the collective, well before rank 1 wakes (60 s).
+TEST(StalledRank, OthersAbortNamingTheLateRankAndCollective) {
+  if (World::get().size() > 1 || std::getenv("OMPI_COMM_WORLD_SIZE")) GTEST_SKIP() << "runs its own mpirun";
+  setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 0);
+  setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
+  setenv("OMPI_MCA_btl", "self,vader,tcp", 0);
+  setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 0);
+  const std::string command =
+      std::string(CHIMERA_MPIEXEC) + " --oversubscribe -np 3 " + CHIMERA_STALL_PROBE + " 3 1 2>&1";
+  const auto start = std::chrono::steady_clock::now();
+  FILE* pipe = popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string output;
+  char buf[4096];
+  while (size_t got = fread(buf, 1, sizeof(buf), pipe)) output.append(buf, got);
+  const int status = pclose(pipe);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) != 0) << output;
+  EXPECT_LT(seconds, 30.0) << output;
+  EXPECT_TRUE(contains(output, "all_reduce #1")) << output;
+  EXPECT_TRUE(contains(output, "did not complete within 3 s")) << output;
+  EXPECT_TRUE(contains(output, "late rank(s): 1 (has not entered it")) << output;
+  EXPECT_FALSE(contains(output, "rank 1: not stalled")) << output;
+}
+#endif
+
+}  // namespace
+}  // namespace chimera::launch

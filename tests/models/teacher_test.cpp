@@ -1,0 +1,168 @@
+// LBHT / History Transformer: prefix masking, (non-)causality, batched prefixes, MIM head.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <cmath>
+
+#include "models/losses.h"
+#include "models/model_stats.h"
+#include "models/teacher_model.h"
+#include "models/timestep_embedding.h"
+#include "tests/models/tiny_models.h"
+
+namespace chimera::models {
+namespace {
+
+using testing::tiny_teacher_options;
+using testing::tiny_transformer_options;
+
+torch::Tensor perturb_frame(const torch::Tensor& obs, int64_t t) {
+  auto out = obs.clone();
+  out.select(1, t).add_(torch::randn_like(out.select(1, t)));
+  return out;
+}
+
+TEST(TimestepEmbedding, HandValues) {
+  auto e = sinusoidal_embedding(torch::tensor({0.0, 1.0, 1000.0}), 4, 10000.0);
+  ASSERT_EQ(e.sizes(), (std::vector<int64_t>{3, 4}));
+  // dim 4: frequencies 1 and 1/100.
+  EXPECT_NEAR(e[0][0].item<float>(), 0.0, 1e-6);
+  EXPECT_NEAR(e[0][2].item<float>(), 1.0, 1e-6);
+  EXPECT_NEAR(e[1][0].item<float>(), std::sin(1.0), 1e-6);
+  EXPECT_NEAR(e[1][1].item<float>(), std::sin(0.01), 1e-6);
+  EXPECT_NEAR(e[1][3].item<float>(), std::cos(0.01), 1e-6);
+  EXPECT_NEAR(e[2][1].item<float>(), std::sin(10.0), 1e-5);  // past any training length
+}
+
+class HistoryTransformerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::manual_seed(0);
+    obs = torch::randn({2, 6, 20});
+  }
+  torch::Tensor obs;
+};
+
+TEST_F(HistoryTransformerTest, Shapes) {
+  HistoryTransformer lbht(tiny_transformer_options(true));
+  auto out = lbht->forward(obs, torch::tensor({6, 3}));
+  EXPECT_EQ(out.frames.sizes(), (std::vector<int64_t>{2, 6, 32}));
+  EXPECT_EQ(out.bottleneck.sizes(), (std::vector<int64_t>{2, 4, 32}));
+  EXPECT_TRUE(out.frame_valid[1].equal(torch::tensor({1, 1, 1, 0, 0, 0}, torch::kBool)));
+  EXPECT_FALSE(lbht->memory(obs).valid.defined());
+  HistoryTransformer ht(tiny_transformer_options(false));
+  auto mem = ht->memory(obs, torch::tensor({6, 3}));
+  EXPECT_EQ(mem.tokens.sizes(), (std::vector<int64_t>{2, 6, 32}));
+  EXPECT_TRUE(mem.valid.defined());
+  EXPECT_THROW(ht->bottleneck(obs), c10::Error);
+}
+
+TEST_F(HistoryTransformerTest, BottleneckAtTIgnoresFramesAfterT) {
+  HistoryTransformer lbht(tiny_transformer_options(true));
+  auto lengths = torch::tensor({4, 2});
+  auto b = lbht->bottleneck(obs, lengths);
+  // Perturbing frame t+1 (index 4 for sample 0, 2 for sample 1) leaves B̃_t unchanged.
+  auto b0 = lbht->bottleneck(perturb_frame(obs, 4), lengths);
+  auto b1 = lbht->bottleneck(perturb_frame(obs, 2), lengths);
+  EXPECT_TRUE(torch::allclose(b0[0], b[0], 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(b1[1], b[1], 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(b1[0], b[0], 1e-4, 1e-4));  // frame 3 is inside sample 0's prefix
+  // A padded prefix equals the same prefix run alone (batched prefixes of different lengths).
+  EXPECT_TRUE(torch::allclose(lbht->bottleneck(obs.narrow(0, 0, 1).narrow(1, 0, 4)), b.narrow(0, 0, 1), 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(lbht->bottleneck(obs.narrow(0, 1, 1).narrow(1, 0, 2)), b.narrow(0, 1, 1), 1e-5, 1e-6));
+}
+
+TEST_F(HistoryTransformerTest, ManyPrefixesOfOneEpisodeInOneCall) {
+  HistoryTransformer lbht(tiny_transformer_options(true));
+  auto episode = obs.narrow(0, 0, 1);
+  auto all = lbht->bottleneck(episode.expand({3, 6, 20}), torch::tensor({2, 4, 6}));
+  for (int64_t i = 0; i < 3; ++i) {
+    auto alone = lbht->bottleneck(episode.narrow(1, 0, 2 * (i + 1)));
+    EXPECT_TRUE(torch::allclose(all.narrow(0, i, 1), alone, 1e-5, 1e-6)) << i;
+  }
+}
+
+TEST_F(HistoryTransformerTest, NonCausalWithinThePrefix) {
+  // Perturbing the last observed frame changes the contextualised token of frame 1.
+  HistoryTransformer lbht(tiny_transformer_options(true, /*causal=*/false));
+  auto a = lbht->forward(obs).frames, b = lbht->forward(perturb_frame(obs, 5)).frames;
+  EXPECT_FALSE(torch::allclose(a.select(1, 0), b.select(1, 0), 1e-4, 1e-4));
+  HistoryTransformer ht(tiny_transformer_options(false, false));
+  EXPECT_FALSE(torch::allclose(ht->forward(obs).frames.select(1, 0),
+                               ht->forward(perturb_frame(obs, 5)).frames.select(1, 0), 1e-4, 1e-4));
+}
+
+TEST_F(HistoryTransformerTest, CausalFlagDoesTheOpposite) {
+  for (bool bottleneck : {true, false}) {
+    HistoryTransformer causal(tiny_transformer_options(bottleneck, /*causal=*/true));
+    auto a = causal->forward(obs, torch::tensor({6, 5}));
+    auto b = causal->forward(perturb_frame(obs, 2), torch::tensor({6, 5}));
+    // Frames 0 and 1 do not see frame 2; frames 2.. do.
+    EXPECT_TRUE(torch::allclose(a.frames.narrow(1, 0, 2), b.frames.narrow(1, 0, 2), 1e-5, 1e-6)) << bottleneck;
+    EXPECT_FALSE(torch::allclose(a.frames.narrow(1, 3, 1), b.frames.narrow(1, 3, 1), 1e-4, 1e-4)) << bottleneck;
+    if (bottleneck) EXPECT_FALSE(torch::allclose(a.bottleneck, b.bottleneck, 1e-4, 1e-4));  // B̃ sees all frames
+  }
+}
+
+TEST_F(HistoryTransformerTest, HistoryTransformerDecoderIgnoresPaddedFrames) {
+  torch::manual_seed(1);
+  TeacherModel t(tiny_teacher_options(/*bottleneck=*/false));
+  auto goals = torch::randn({2, 2, 3, 28, 28});
+  auto lengths = torch::tensor({6, 3});
+  auto pose = t->decode(t->memory(obs, lengths), goals);
+  ASSERT_EQ(pose.sizes(), (std::vector<int64_t>{2, 2, 12}));
+  auto pose2 = t->decode(t->memory(perturb_frame(obs, 4), lengths), goals);
+  EXPECT_TRUE(torch::allclose(pose[1], pose2[1], 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(pose[0], pose2[0], 1e-5, 1e-5));
+}
+
+TEST(TeacherModel, TinyEndToEndWithMim) {
+  torch::manual_seed(2);
+  TeacherModel t(tiny_teacher_options());
+  auto images = torch::randn({2, 5, 3, 28, 28}), odom = torch::randn({2, 5, 7});
+  auto obs = t->encode_frames(images, odom);
+  ASSERT_EQ(obs.sizes(), (std::vector<int64_t>{2, 5, 20}));
+  auto mem = t->memory(obs, torch::tensor({5, 4}));
+  EXPECT_EQ(mem.tokens.sizes(), (std::vector<int64_t>{2, 4, 32}));
+  EXPECT_TRUE(torch::allclose(mem.tokens, t->bottleneck(obs, torch::tensor({5, 4}))));
+  auto goals = torch::randn({2, 3, 3, 28, 28});
+  auto pose = t->decode(mem, goals);
+  ASSERT_EQ(pose.sizes(), (std::vector<int64_t>{2, 3, 12}));
+  auto mask = t->mim_mask(goals);
+  ASSERT_EQ(mask.sizes(), (std::vector<int64_t>{2, 3, 4}));
+  EXPECT_EQ(mask.sum().item<int64_t>(), 2 * 3 * 3);  // round(0.75 * 4) = 3 per image
+  auto pred = t->mim(mem, goals, mask);
+  ASSERT_EQ(pred.sizes(), (std::vector<int64_t>{2, 3, 4, 14 * 14 * 3}));
+  auto loss = rpe_loss(pose, torch::zeros_like(pose)) + mim_loss(pred, goals, mask, 14);
+  loss.backward();
+  for (const auto& p : t->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+  }
+}
+
+TEST(MimHead, MaskedPatchesCarryNoPixelInformation) {
+  // The MIM prediction of a masked patch cannot depend on that patch's pixels.
+  torch::manual_seed(3);
+  TeacherModel t(tiny_teacher_options());
+  MemoryTokens mem{torch::randn({1, 4, 32}), {}};
+  auto goals = torch::randn({1, 1, 3, 28, 28});
+  auto mask = torch::tensor({0, 1, 1, 1}, torch::kBool).view({1, 1, 4});
+  auto changed = goals.clone();
+  changed.narrow(3, 14, 14).add_(1.0);  // bottom row of patches (2, 3): masked
+  EXPECT_TRUE(torch::allclose(t->mim(mem, goals, mask), t->mim(mem, changed, mask), 1e-5, 1e-6));
+  auto visible = goals.clone();
+  visible.narrow(3, 0, 14).narrow(4, 0, 14).add_(1.0);  // patch 0: visible
+  EXPECT_FALSE(torch::allclose(t->mim(mem, goals, mask), t->mim(mem, visible, mask), 1e-4, 1e-4));
+}
+
+TEST(MimHead, RandomPatchMaskCounts) {
+  torch::manual_seed(4);
+  auto m = random_patch_mask(50, 64, 0.75);
+  ASSERT_EQ(m.sizes(), (std::vector<int64_t>{50, 64}));
+  EXPECT_TRUE(m.sum(1).eq(48).all().item<bool>());
+  EXPECT_FALSE(m[0].equal(m[1]));  // random per row
+  EXPECT_TRUE(random_patch_mask(3, 4, 0.1).sum(1).eq(1).all().item<bool>());  // at least one
+}
+
+}  // namespace
+}  // namespace chimera::models

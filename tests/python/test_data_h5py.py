@@ -1,0 +1,96 @@
+"""h5py reads the episode files `chimera simulate` writes (data/SCHEMA.md)."""
+import hashlib
+import json
+import os
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+BIN = os.environ.get("CHIMERA_BIN", "build/chimera")
+SRC = os.environ.get("CHIMERA_SOURCE_DIR", ".")
+TINY = os.path.join(SRC, "configs", "tiny.yaml")
+
+
+def simulate(out, *overrides):
+    cmd = [BIN, "simulate", "--config", TINY, "data.split=train", "data.episodes=3",
+           "data.episode_length=40", "data.alt_per_episode=6", f"data.out={out}", *overrides]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def episode_file(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("sim") / "train.h5")
+    r = simulate(out)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def quat_rot(q, v):
+    p = quat_mul(quat_mul(q, np.r_[0.0, v]), q * np.array([1, -1, -1, -1]))
+    return p[1:]
+
+
+def test_schema(episode_file):
+    with h5py.File(episode_file, "r") as f:
+        assert f.attrs["schema_version"] == 1
+        assert f.attrs["split"] == "train"
+        assert f.attrs["image_size"] == 28
+        assert f.attrs["forward_m"] == pytest.approx(0.10)
+        assert f.attrs["turn_deg"] == pytest.approx(5.0)
+        assert f.attrs["simulator"].startswith("chimera-sim")
+        shapes = {"frames/rgb": ((3, 40, 28, 28, 3), np.uint8), "frames/pose": ((3, 40, 7), np.float32),
+                  "frames/odometry": ((3, 40, 7), np.float32), "alt/rgb": ((3, 6, 28, 28, 3), np.uint8),
+                  "alt/pose": ((3, 6, 7), np.float32), "alt/first_seen": ((3, 6), np.int32),
+                  "episodes/length": ((3,), np.int32), "episodes/scene_seed": ((3,), np.int64)}
+        for name, (shape, dtype) in shapes.items():
+            assert f[name].shape == shape, name
+            assert f[name].dtype == dtype, name
+        assert f["frames/rgb"].chunks == (1, 1, 28, 28, 3)
+        assert (f["episodes/length"][()] == 40).all()
+        fs = f["alt/first_seen"][()]
+        assert ((fs >= 0) & (fs < 40)).all()
+        manifest = json.loads(f.attrs["manifest"])
+        for name in shapes:
+            assert manifest["sha256"][name] == hashlib.sha256(f[name][()].tobytes()).hexdigest(), name
+    side = json.load(open(episode_file + ".manifest.json"))
+    assert side["data_sha256"] == manifest["data_sha256"]
+    assert side["file_sha256"] == hashlib.sha256(open(episode_file, "rb").read()).hexdigest()
+    assert side["counts"]["episodes"] == 3 and side["motion"]["forward_m"] == pytest.approx(0.10)
+
+
+def test_odometry_integrates_to_poses(episode_file):
+    with h5py.File(episode_file, "r") as f:
+        poses, odom = f["frames/pose"][0].astype(np.float64), f["frames/odometry"][0].astype(np.float64)
+    t, q = poses[0, :3].copy(), poses[0, 3:].copy()
+    for k in range(1, len(poses)):
+        t = t + quat_rot(q, odom[k, :3])
+        q = quat_mul(q, odom[k, 3:])
+        assert np.allclose(t, poses[k, :3], atol=1e-3)
+        assert abs(abs(np.dot(q / np.linalg.norm(q), poses[k, 3:])) - 1) < 1e-5
+
+
+def test_deterministic(episode_file, tmp_path):
+    again = str(tmp_path / "again.h5")
+    assert simulate(again, "data.threads=1").returncode == 0
+    assert open(again, "rb").read() == open(episode_file, "rb").read()
+
+
+def test_bad_input_is_one_line_exit_1(tmp_path):
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not an hdf5 file")
+    # `bench simulate` does not read files; use the reader through a tiny C++-free path: simulate into a
+    # directory that is a file -> runtime error, exit 1, one line.
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x")
+    r = simulate(str(blocker / "x.h5"))
+    assert r.returncode == 1
+    assert r.stderr.strip().count("\n") == 0 and "chimera: error:" in r.stderr

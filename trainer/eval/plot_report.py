@@ -1,0 +1,280 @@
+#!/usr/bin/env python3
+"""Renders the five figures of a `chimera eval` report from results.json.
+
+    python3 plot_report.py results.json OUTDIR
+
+Writes into OUTDIR (file names = figure_specs() in report_markdown.cpp):
+  fig1_accuracy_vs_query_age.png       acc 2m/90° vs query step, memory at the last step (Fig. 7 left)
+  fig2_accuracy_vs_encoded_length.png  acc 2m/90° vs encoded length t (Fig. 7 right)
+  fig3_accuracy_matrix.png             (memory step, query step) accuracy, one panel per model (Fig. 5)
+  fig4_memory_stability.png            N_t over time (Fig. 8 left)
+  fig5_token_change_histogram.png      per-token accumulated change / total change (Fig. 8 right)
+
+Pixel sizes are fixed (never bbox_inches="tight") so callers can check them:
+figures 1, 2, 4, 5 are LINE_SIZE; figure 3 is matrix_size(number of models).
+A model without data for a figure is left out of it; a figure with no data at
+all still exists and says "not computed". Exit code 3 = matplotlib missing.
+"""
+import json
+import math
+import sys
+
+MISSING_MATPLOTLIB = 3
+DPI = 100
+LINE_SIZE = (1000, 600)  # pixels (width, height)
+METRIC = "2m_90deg"      # the accuracy the paper's curves report
+
+FIGURES = [
+    "fig1_accuracy_vs_query_age.png",
+    "fig2_accuracy_vs_encoded_length.png",
+    "fig3_accuracy_matrix.png",
+    "fig4_memory_stability.png",
+    "fig5_token_change_histogram.png",
+]
+
+# One look per model kind, so the teacher / Chimera / Kinaema read the same in every figure.
+KIND_STYLE = {
+    "teacher": dict(color="black", linestyle="--", marker="s"),
+    "chimera": dict(color="tab:blue", linestyle="-", marker="o"),
+    "kinaema": dict(color="tab:orange", linestyle="-", marker="^"),
+}
+EXTRA_COLORS = ["tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+
+
+def matrix_size(n_models):
+    """Pixel size of figure 3: one 420-px panel per model plus a colour bar column."""
+    return (420 * max(n_models, 1) + 180, 520)
+
+
+def styles(models):
+    """Per-model line style: by kind, with a fresh colour for repeated kinds."""
+    seen, out, extra = set(), [], iter(EXTRA_COLORS * 10)
+    for m in models:
+        style = dict(KIND_STYLE.get(m["kind"], dict(linestyle="-", marker="o")))
+        if m["kind"] in seen or "color" not in style:
+            style["color"] = next(extra)
+        seen.add(m["kind"])
+        out.append(style)
+    return out
+
+
+def percent(acc, index):
+    """Accuracy in % from the counts (None when no query was counted)."""
+    total = acc["total"]
+    return 100.0 * acc["within"][index] / total if total > 0 else None
+
+
+def new_figure(plt, size):
+    return plt.figure(figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI)
+
+
+def no_data(ax, what):
+    ax.text(0.5, 0.5, f"{what}: not computed for any model", ha="center", va="center",
+            transform=ax.transAxes, fontsize=13, color="gray")
+
+
+def label(m):
+    return m["name"]
+
+
+def fig_query_age(plt, results, idx, out):
+    fig = new_figure(plt, LINE_SIZE)
+    ax = fig.add_subplot(1, 1, 1)
+    plotted, memory_steps = 0, set()
+    for m, st in zip(results["models"], styles(results["models"])):
+        qa = m["query_age"]
+        edges, bins = qa["query_step_edges"], qa["bins"]
+        pts = [(edges[i + 1], percent(b, idx)) for i, b in enumerate(bins) if percent(b, idx) is not None]
+        if not pts:
+            continue
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=f"{label(m)} (M_{qa['memory_step']})", **st)
+        memory_steps.add(qa["memory_step"])
+        plotted += 1
+    title = "Accuracy (2m/90°) vs query age, memory at the last step"
+    if len(memory_steps) == 1:
+        T = memory_steps.pop()
+        title += f" (M_{T})"
+        ax.set_xlim(0, T)
+        top = ax.secondary_xaxis("top", functions=(lambda x, T=T: T - x, lambda a, T=T: T - a))
+        top.set_xlabel("query age T − t' (steps)")
+    ax.set_title(title)
+    ax.set_xlabel("query step t' (upper edge of the query bin)")
+    ax.set_ylabel("accuracy 2m/90° (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    if plotted:
+        ax.legend(loc="best")
+    else:
+        no_data(ax, "accuracy vs query age")
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def fig_encoded_length(plt, results, idx, out):
+    fig = new_figure(plt, LINE_SIZE)
+    ax = fig.add_subplot(1, 1, 1)
+    plotted = 0
+    for m, st in zip(results["models"], styles(results["models"])):
+        el = m["encoded_length"]
+        pts = [(t, percent(a, idx)) for t, a in zip(el["steps"], el["accuracy"]) if percent(a, idx) is not None]
+        if not pts:
+            continue
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label(m), **st)
+        plotted += 1
+    ax.set_title("Accuracy (2m/90°) vs encoded sequence length t (memory M_t, queries ≤ t)")
+    ax.set_xlabel("encoded sequence length t (steps)")
+    ax.set_ylabel("accuracy 2m/90° (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    if plotted:
+        ax.legend(loc="best")
+    else:
+        no_data(ax, "accuracy vs encoded length")
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def fig_matrix(plt, np, results, idx, out):
+    models = [m for m in results["models"] if m["matrix"]["cells"]]
+    w, h = matrix_size(len(models))
+    fig = new_figure(plt, (w, h))
+    if not models:
+        no_data(fig.add_subplot(1, 1, 1), "accuracy matrix")
+        fig.savefig(out, dpi=DPI)
+        plt.close(fig)
+        return
+    # Fixed panel geometry (fractions of the figure) so every panel has the same size.
+    panel_w, left0, bottom, top = 300 / w, 80 / w, 0.14, 0.84
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("white")
+    image = None
+    for k, m in enumerate(models):
+        mx = m["matrix"]
+        edges = mx["query_step_edges"]
+        grid = np.array([[percent(c, idx) if percent(c, idx) is not None else np.nan for c in row]
+                         for row in mx["cells"]], dtype=float)
+        ax = fig.add_axes([left0 + k * 420 / w, bottom, panel_w, top - bottom])
+        # Shared colour scale 0..100 % across panels (the point of the comparison).
+        image = ax.imshow(np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=100,
+                          interpolation="nearest")
+        nq, nm = grid.shape[1], grid.shape[0]
+        xt = range(nq) if nq <= 10 else range(0, nq, math.ceil(nq / 10))
+        yt = range(nm) if nm <= 10 else range(0, nm, math.ceil(nm / 10))
+        ax.set_xticks(list(xt))
+        ax.set_xticklabels([str(edges[j + 1]) for j in xt], rotation=45, fontsize=8)
+        ax.set_yticks(list(yt))
+        ax.set_yticklabels([str(mx["memory_steps"][i]) for i in yt], fontsize=8)
+        if nm * nq <= 100:  # small matrices: print the numbers too
+            for i in range(nm):
+                for j in range(nq):
+                    if not np.isnan(grid[i, j]):
+                        ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=7,
+                                color="white" if grid[i, j] < 50 else "black")
+        ax.set_title(label(m), fontsize=11)
+        ax.set_xlabel("query step t' (bin upper edge)")
+        if k == 0:
+            ax.set_ylabel("memory step t")
+    cax = fig.add_axes([(w - 90) / w, bottom, 18 / w, top - bottom])
+    fig.colorbar(image, cax=cax, label="accuracy 2m/90° (%)")
+    fig.suptitle("Accuracy (2m/90°) by memory step and query step", fontsize=13)
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def fig_stability(plt, results, out):
+    fig = new_figure(plt, LINE_SIZE)
+    ax = fig.add_subplot(1, 1, 1)
+    plotted = 0
+    for m, st in zip(results["models"], styles(results["models"])):
+        s = m["stability"]
+        if not s["steps"]:
+            continue
+        st = dict(st)
+        st.pop("marker", None)  # one point per step: lines only
+        ax.plot(s["steps"], s["normalized_update_norm"], label=f"{label(m)} ({s['episodes']} episodes)", **st)
+        plotted += 1
+    ax.set_title(r"Memory stability: normalized memory update norm $\mathcal{N}_t$")
+    ax.set_xlabel("time step t")
+    ax.set_ylabel(r"$\mathcal{N}_t = \Vert M_t - M_{t-1} \Vert_1 \,/\, \eta$")
+    ax.grid(alpha=0.3)
+    if plotted:
+        ax.set_ylim(bottom=0)
+        ax.legend(loc="best")
+    else:
+        no_data(ax, "N_t")
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def fig_token_hist(plt, results, out):
+    fig = new_figure(plt, LINE_SIZE)
+    ax = fig.add_subplot(1, 1, 1)
+    models = [(m, st) for m, st in zip(results["models"], styles(results["models"]))
+              if m["stability"]["token_change_counts"] and sum(m["stability"]["token_change_counts"]) > 0]
+    tokens = set()
+    for m, st in models:
+        s = m["stability"]
+        edges, counts = s["token_change_edges"], s["token_change_counts"]
+        total = sum(counts)
+        # Fraction of tokens per bin; translucent filled steps so overlapping models stay readable.
+        ax.stairs([c / total for c in counts], edges, fill=True, color=st["color"], alpha=0.12)
+        ax.stairs([c / total for c in counts], edges, color=st["color"], linewidth=2,
+                  linestyle=st.get("linestyle", "-"), label=f"{label(m)} ({s['token_change_episodes']} episodes)")
+        tokens.add(s["tokens"])
+    if len(tokens) == 1:
+        B = tokens.pop()
+        if B > 0:
+            ax.axvline(1.0 / B, color="gray", linestyle=":", label=f"uniform (1/B = 1/{B})")
+    ax.set_title("Per-token accumulated change over a trajectory (normalized by total change)")
+    ax.set_xlabel("token's share of the total memory change")
+    ax.set_ylabel("fraction of tokens")
+    ax.grid(alpha=0.3)
+    if models:
+        ax.legend(loc="best")
+    else:
+        no_data(ax, "token change")
+    fig.savefig(out, dpi=DPI)
+    plt.close(fig)
+
+
+def main(argv):
+    if len(argv) != 3:
+        print("usage: plot_report.py results.json OUTDIR", file=sys.stderr)
+        return 2
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+    except ImportError as e:
+        print(f"plot_report.py: matplotlib is missing ({e}); pip install matplotlib", file=sys.stderr)
+        return MISSING_MATPLOTLIB
+    import os
+
+    path, out_dir = argv[1], argv[2]
+    try:
+        with open(path) as f:
+            results = json.load(f)
+    except (OSError, ValueError) as e:
+        print(f"{path}: cannot read results: {e}", file=sys.stderr)
+        return 1
+    if results.get("schema") != "chimera.eval_results":
+        print(f"{path}: not a chimera.eval_results file", file=sys.stderr)
+        return 1
+    names = [t["name"] for t in results["thresholds"]]
+    if METRIC not in names:
+        print(f"{path}: threshold {METRIC} missing", file=sys.stderr)
+        return 1
+    idx = names.index(METRIC)
+    os.makedirs(out_dir, exist_ok=True)
+    out = [os.path.join(out_dir, f) for f in FIGURES]
+    fig_query_age(plt, results, idx, out[0])
+    fig_encoded_length(plt, results, idx, out[1])
+    fig_matrix(plt, np, results, idx, out[2])
+    fig_stability(plt, results, out[3])
+    fig_token_hist(plt, results, out[4])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

@@ -1,0 +1,210 @@
+#include "trainer/training_session.h"
+
+#include <torch/torch.h>
+
+#include <iostream>
+
+#include "checkpoints/checkpoint_store.h"
+#include "checkpoints/checkpointer.h"
+#include "launch/signals.h"
+#include "launch/world.h"
+#include "monitoring/monitor.h"
+#include "trainer/grad_reducer.h"
+#include "trainer/optimizer.h"
+
+namespace chimera::trainer {
+namespace {
+
+torch::Device pick_device(const config::TrainConfig& train) {
+  auto& world = launch::World::init({/*use_cuda=*/train.device != "cpu"});
+  if (train.device == "cuda" && !world.device().is_cuda()) {
+    throw std::invalid_argument("train.device=cuda but no CUDA device is visible to rank " +
+                                std::to_string(world.rank()));
+  }
+  return world.device();
+}
+
+// checkpoints/ agrees through this (it must not depend on launch/).
+checkpoints::Collective collective_over(launch::CommunicatorPtr comm) {
+  checkpoints::Collective collective;
+  collective.rank = comm->rank();
+  collective.world_size = comm->size();
+  if (comm->size() > 1) {
+    collective.agree = [comm](bool ok) {
+      auto flag = torch::tensor({ok ? 1 : 0}, torch::kInt32);
+      comm->all_reduce(flag, launch::ReduceOp::kMin, "checkpoint-agree");
+      return flag.item<int>() == 1;
+    };
+  }
+  return collective;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+TrainingSession::TrainingSession(const config::Config& config, SessionSetup setup, torch::nn::Module& module,
+                                 std::string module_name)
+    : config_(config),
+      setup_(std::move(setup)),
+      module_(module),
+      module_name_(std::move(module_name)),
+      device_(pick_device(config.train)),
+      guard_(config.train.max_bad_steps),
+      started_(std::chrono::steady_clock::now()) {
+  auto& world = launch::World::get();
+  const auto comm_options = communicator_options(config.distributed);
+  comm_ = world.new_communicator(comm_options, device_);
+  cpu_comm_ = device_.is_cpu() ? comm_ : world.new_communicator(comm_options, torch::Device(torch::kCPU));
+  launch::install_stop_handlers();
+
+  budget_ = make_step_budget(setup_.train_episodes, config.train.batch_size, setup_.epochs, setup_.steps,
+                             config.optim.warmup_epochs);
+  schedule_ = std::make_unique<CosineSchedule>(config.optim.lr, config.optim.min_lr, budget_.warmup_steps,
+                                               budget_.total_steps);
+  optimizer_ = make_adamw(module_, config.optim);
+  reducer_ = std::make_unique<GradReducer>(module_, comm_, GradReducerOptions::from_config(config.distributed));
+
+  checkpoints::CheckpointerOptions checkpoint_options;
+  checkpoint_options.run_dir = setup_.run_dir;
+  checkpoint_options.keep = config.checkpoint.keep;
+  checkpoint_options.async = config.checkpoint.async;
+  checkpointer_ = std::make_unique<checkpoints::Checkpointer>(checkpoint_options, collective_over(cpu_comm_));
+
+  if (config.monitoring.enabled) {
+    monitoring::RankInfo rank_info{world.rank(), world.local_rank(), world.size(), world.hostname()};
+    monitor_ = std::make_unique<monitoring::Monitor>(config.monitoring.options(config.checkpoint.every_steps),
+                                                     rank_info, monitoring::parse_stage(setup_.stage));
+    // Rank 0 lists every rank's endpoint for Prometheus' file service discovery.
+    const std::string mine = monitor_->endpoint();
+    auto bytes = torch::zeros({256}, torch::kUInt8);
+    std::memcpy(bytes.data_ptr(), mine.data(), std::min<size_t>(mine.size(), 255));
+    const auto gathered = cpu_comm_->all_gather(bytes, "monitoring-endpoints");
+    std::vector<std::string> endpoints;
+    for (int64_t r = 0; r < gathered.size(0); ++r) {
+      endpoints.emplace_back(reinterpret_cast<const char*>(gathered[r].contiguous().data_ptr<uint8_t>()));
+    }
+    monitor_->publish_targets(endpoints);
+  }
+  progress_ = std::make_unique<ProgressLog>(setup_.stage, budget_.total_steps, config.train.log_every, is_rank0());
+}
+
+TrainingSession::~TrainingSession() = default;
+
+int TrainingSession::rank() const { return comm_->rank(); }
+int TrainingSession::world_size() const { return comm_->size(); }
+
+std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
+  auto checkpoint = checkpoints::CheckpointStore::resume(setup_.run_dir, config_.checkpoint.resume);
+  if (!checkpoint) return std::nullopt;
+  checkpoint->require_world_size(world_size());
+  checkpoint->load_module(module_name_, module_);
+  checkpoint->load_optimizer(module_name_, *optimizer_);
+  checkpoint->rank_state(rank()).rng.restore();
+  start_step_ = checkpoint->step();
+  if (is_rank0()) {
+    std::cout << "[" << setup_.stage << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
+              << "\n";
+  }
+  return checkpoint;
+}
+
+bool TrainingSession::time_is_up() const {
+  return config_.train.max_minutes > 0 && seconds_since(started_) >= 60.0 * config_.train.max_minutes;
+}
+
+void TrainingSession::save(int64_t steps_done, const std::function<void(checkpoints::SaveRequest&)>& add_state) {
+  const auto start = std::chrono::steady_clock::now();
+  checkpoints::SaveRequest request;
+  request.step = steps_done;
+  request.epoch = epoch_of(steps_done);
+  request.config = config::to_yaml(config_);
+  request.modules = {{module_name_, &module_}};
+  request.optimizers = {{module_name_, optimizer_.get()}};
+  if (add_state) add_state(request);
+  checkpointer_->save(request);
+  if (monitor_) monitor_->metrics().on_checkpoint(seconds_since(start));
+}
+
+TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int64_t step)>& compute,
+                                              const std::function<void(checkpoints::SaveRequest&)>& add_state) {
+  reducer_->broadcast_parameters();
+  reducer_->broadcast_buffers();
+  module_.train();
+  Outcome outcome = Outcome::kFinished;
+  for (int64_t step = start_step_; step < budget_.total_steps; ++step) {
+    const auto step_start = std::chrono::steady_clock::now();
+    schedule_->apply(*optimizer_, step);
+    StepOutput out = compute(step);
+    reducer_->finalize();
+    const double grad_norm = reducer_->clip_grad_norm(config_.optim.clip_norm);
+
+    // Global means of the loss components for the log, the metrics and the
+    // NaN decision, which must be the same on every rank.
+    std::vector<std::string> names;
+    std::vector<torch::Tensor> values = {out.loss.detach().to(torch::kFloat64).reshape({1})};
+    for (const auto& [name, value] : out.components) {
+      names.push_back(name);
+      values.push_back(value.detach().to(torch::kFloat64).reshape({1}));
+    }
+    auto stacked = torch::cat(values).to(device_);
+    comm_->all_reduce(stacked, launch::ReduceOp::kAvg, "loss-log");
+    stacked = stacked.cpu();
+    const double loss = stacked[0].item<double>();
+
+    const bool apply = guard_.accept(loss, grad_norm, step);
+    if (apply) optimizer_->step();
+    optimizer_->zero_grad();
+    const int64_t done = step + 1;
+
+    const auto reducer_stats = reducer_->stats();
+    StepReport report;
+    report.step = done;
+    report.loss = loss;
+    for (size_t i = 0; i < names.size(); ++i) report.components[names[i]] = stacked[i + 1].item<double>();
+    report.lr = schedule_->at(step);
+    report.grad_norm = grad_norm;
+    report.sequences = out.sequences * world_size();
+    report.frames = out.frames * world_size();
+    report.data_wait_s = out.data_wait_s;
+    report.step_s = seconds_since(step_start);
+    report.exposed_allreduce_s = reducer_stats.exposed_ms / 1000.0;
+    report.bad_steps = guard_.total_bad();
+    progress_->on_step(report);
+    if (monitor_) {
+      monitoring::StepStats stats;
+      stats.samples = out.sequences;
+      stats.frames = out.frames;
+      stats.loss_total = loss;
+      if (report.components.count("rpe")) stats.loss_rpe = report.components["rpe"];
+      if (report.components.count("mim")) stats.loss_mim = report.components["mim"];
+      if (report.components.count("dist")) stats.loss_dist = report.components["dist"];
+      stats.learning_rate = report.lr;
+      stats.grad_norm = grad_norm;
+      stats.step_seconds = report.step_s;
+      stats.data_wait_seconds = out.data_wait_s;
+      stats.allreduce_exposed_seconds = report.exposed_allreduce_s;
+      stats.skipped = !apply;
+      monitor_->metrics().on_step(stats);
+    }
+
+    // Ranks see signals and the clock at different moments: agree first.
+    const bool stop = launch::any_rank_flagged(*cpu_comm_, launch::stop_requested() || time_is_up());
+    const bool last = done == budget_.total_steps;
+    if (stop || last || done % config_.checkpoint.every_steps == 0) save(done, add_state);
+    if (stop && !last) {
+      outcome = Outcome::kStopped;
+      break;
+    }
+  }
+  checkpointer_->wait();
+  if (monitor_) monitor_->finish();
+  progress_->finish(outcome == Outcome::kFinished
+                        ? "finished " + std::to_string(budget_.total_steps) + " steps"
+                        : "stopped with a checkpoint; resume with checkpoint.resume=auto");
+  return outcome;
+}
+
+}  // namespace chimera::trainer

@@ -1,0 +1,121 @@
+#pragma once
+// The machinery every training stage shares (teacher training, distillation,
+// the Kinaema baseline), so a stage only says how to compute its losses:
+//
+//   TrainingSession session(config, {"teacher", run_dir, episodes, ...}, *model, "teacher");
+//   auto ckpt = session.resume();            // checkpoint.resume = "" | auto | PATH
+//   if (ckpt) sampler.restore(...);          // the stage restores its own state
+//   auto outcome = session.run(
+//       [&](int64_t step) { ...forward, backward...; return StepOutput{...}; },
+//       [&](checkpoints::SaveRequest& r) { r.rank_blobs["sampler"] = ...; });
+//
+// Per optimizer step: learning rate from the schedule; the stage's forward and
+// backward (gradients all-reduced by the overlapped GradReducer while backward
+// runs); finalize; global-norm clipping; a non-finite loss or gradient skips the
+// step (BadStepGuard); AdamW; progress line and Prometheus metrics; checkpoint
+// every `checkpoint.every_steps`, at the end, and when any rank got SIGTERM /
+// SIGUSR1 or `train.max_minutes` ran out — then run() returns kStopped and the
+// CLI exits with kRequeueExitCode so a SLURM script requeues the job.
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <torch/nn/module.h>
+#include <torch/optim/adamw.h>
+
+#include "checkpoints/checkpoint.h"
+#include "checkpoints/save_request.h"
+#include "launch/communicator.h"
+#include "trainer/bad_step_guard.h"
+#include "trainer/config/config.h"
+#include "trainer/lr_schedule.h"
+#include "trainer/progress_log.h"
+#include "trainer/step_budget.h"
+
+namespace chimera::checkpoints {
+class Checkpointer;
+}
+namespace chimera::monitoring {
+class Monitor;
+}
+
+namespace chimera::trainer {
+
+class GradReducer;
+
+// Exit code of a run that stopped early with a checkpoint (EX_TEMPFAIL): the
+// SLURM scripts requeue on it and the next run resumes with checkpoint.resume=auto.
+inline constexpr int kRequeueExitCode = 75;
+
+// What a stage's step computed on this rank (all scalars detached).
+struct StepOutput {
+  torch::Tensor loss;                               // the optimized loss, local mean
+  std::map<std::string, torch::Tensor> components;  // e.g. rpe, mim, dist (local means)
+  int64_t sequences = 0;  // sequences this rank processed
+  int64_t frames = 0;     // frames this rank encoded
+  double data_wait_s = 0;  // time blocked waiting for the batch
+};
+
+struct SessionSetup {
+  std::string stage;  // teacher | distill (metrics label and log prefix)
+  std::filesystem::path run_dir;
+  int64_t train_episodes = 0;  // size of the training set (for epochs -> steps)
+  int64_t epochs = 1;
+  int64_t steps = 0;  // > 0 overrides epochs
+};
+
+class TrainingSession {
+ public:
+  enum class Outcome { kFinished, kStopped };
+
+  // `module` holds every trainable parameter of the stage and is already on device().
+  TrainingSession(const config::Config& config, SessionSetup setup, torch::nn::Module& module,
+                  std::string module_name);
+  ~TrainingSession();
+
+  // Restores model, optimizer, step and this rank's RNG from checkpoint.resume;
+  // returns the checkpoint (for the stage's own state) or nothing on a fresh start.
+  std::optional<checkpoints::Checkpoint> resume();
+
+  Outcome run(const std::function<StepOutput(int64_t step)>& compute,
+              const std::function<void(checkpoints::SaveRequest&)>& add_state = {});
+
+  torch::Device device() const { return device_; }
+  int rank() const;
+  int world_size() const;
+  bool is_rank0() const { return rank() == 0; }
+  const StepBudget& budget() const { return budget_; }
+  int64_t start_step() const { return start_step_; }
+  GradReducer& reducer() { return *reducer_; }
+  launch::Communicator& communicator() { return *comm_; }
+  // Epoch of an optimizer step (0-based).
+  int64_t epoch_of(int64_t step) const { return step / budget_.steps_per_epoch; }
+
+ private:
+  void save(int64_t steps_done, const std::function<void(checkpoints::SaveRequest&)>& add_state);
+  bool time_is_up() const;
+
+  const config::Config& config_;
+  SessionSetup setup_;
+  torch::nn::Module& module_;
+  std::string module_name_;
+  torch::Device device_{torch::kCPU};
+  launch::CommunicatorPtr comm_;      // tensors on device_
+  launch::CommunicatorPtr cpu_comm_;  // small host-side agreements (stop flag, checkpoints)
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+  StepBudget budget_;
+  std::unique_ptr<CosineSchedule> schedule_;
+  std::unique_ptr<GradReducer> reducer_;
+  std::unique_ptr<checkpoints::Checkpointer> checkpointer_;
+  std::unique_ptr<monitoring::Monitor> monitor_;
+  std::unique_ptr<ProgressLog> progress_;
+  BadStepGuard guard_;
+  int64_t start_step_ = 0;
+  std::chrono::steady_clock::time_point started_;
+};
+
+}  // namespace chimera::trainer
