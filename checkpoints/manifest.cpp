@@ -27,6 +27,23 @@ const Manifest::Module* Manifest::find_module(const std::string& name) const {
   return nullptr;
 }
 
+namespace {
+
+bool literal_round_trips(const std::string& text) {
+  YAML::Emitter probe;
+  // Followed by another key, as in the manifest, so that the block's end is not the document's end.
+  probe << YAML::BeginMap << YAML::Key << "k" << YAML::Value << YAML::Literal << text;
+  probe << YAML::Key << "z" << YAML::Value << 0 << YAML::EndMap;
+  if (!probe.good()) return false;
+  try {
+    return YAML::Load(std::string(probe.c_str()) + "\n")["k"].as<std::string>() == text;
+  } catch (const YAML::Exception&) {
+    return false;
+  }
+}
+
+}  // namespace
+
 std::string Manifest::to_yaml() const {
   YAML::Emitter out;
   out << YAML::BeginMap;
@@ -65,7 +82,11 @@ std::string Manifest::to_yaml() const {
   }
   out << YAML::EndSeq;
   out << YAML::Key << "config_sha256" << YAML::Value << config_sha256;
-  out << YAML::Key << "config" << YAML::Value << YAML::Literal << config;
+  // A literal block keeps the config readable; YAML cannot represent every text
+  // that way (e.g. no final newline, trailing blanks), and a changed text would
+  // fail config_sha256 at load, so fall back to a quoted scalar when needed.
+  out << YAML::Key << "config" << YAML::Value << (literal_round_trips(config) ? YAML::Literal : YAML::DoubleQuoted)
+      << config;
   out << YAML::EndMap;
   if (!out.good()) throw std::runtime_error("manifest: YAML emitter error: " + out.GetLastError());
   return std::string(out.c_str()) + "\n";

@@ -56,7 +56,14 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
     samples[b].file = &dataset_->file_of(episodes[b], samples[b].local);
     min_length = std::min(min_length, samples[b].file->episode_length(samples[b].local));
   }
-  const int64_t T = std::clamp<int64_t>(rng.uniform_int(options_.min_len, options_.max_len), 1, min_length);
+  // T depends on the batch seed only, everything per sample on (seed, episode):
+  // a global batch split over ranks draws exactly what one rank would draw.
+  const int64_t drawn = options_.lengths.empty()
+                            ? rng.uniform_int(options_.min_len, options_.max_len)
+                            : options_.lengths[rng.uniform_int(0, static_cast<int64_t>(options_.lengths.size()) - 1)];
+  const int64_t T = std::clamp<int64_t>(drawn, 1, min_length);
+  std::vector<Rng> sample_rng;
+  for (int64_t b = 0; b < B; ++b) sample_rng.emplace_back(mix_seed(seed, static_cast<uint64_t>(episodes[b])));
   const double radius = dataset_->alt_radius_m();
 
   Batch batch;
@@ -65,7 +72,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
   for (int64_t b = 0; b < B; ++b) {
     Sample& s = samples[b];
     const int64_t len = s.file->episode_length(s.local);
-    s.start = options_.random_window ? rng.uniform_int(0, len - T) : 0;
+    s.start = options_.random_window ? sample_rng[b].uniform_int(0, len - T) : 0;
     rgb[b] = s.file->read_rgb(s.local, s.start, T);
     s.poses = s.file->read_poses(s.local).narrow(0, s.start, T).contiguous();
     odom[b] = s.file->read_odometry(s.local).narrow(0, s.start, T).clone();
@@ -89,7 +96,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
       std::vector<int64_t> frames(step + 1);
       for (int64_t t = 0; t <= step; ++t) frames[t] = t;
       const int64_t n_obs = options_.observed_queries < 0 ? step + 1 : options_.observed_queries;
-      obs[b] = choose(frames, n_obs, rng);
+      obs[b] = choose(frames, n_obs, sample_rng[b]);
       // Eligible alternative views.
       std::vector<int64_t> eligible;
       const auto fs = s.first_seen.accessor<int32_t, 1>();
@@ -104,7 +111,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
         if (ok) eligible.push_back(a);
       }
       const int64_t n_alt = options_.alt_queries < 0 ? n_obs : options_.alt_queries;
-      alt[b] = choose(eligible, n_alt, rng);
+      alt[b] = choose(eligible, n_alt, sample_rng[b]);
       Q = std::max<int64_t>(Q, static_cast<int64_t>(obs[b].size() + alt[b].size()));
       if (options_.observed_queries >= 0 && options_.alt_queries >= 0)
         Q = std::max(Q, options_.observed_queries + options_.alt_queries);

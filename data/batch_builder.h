@@ -16,6 +16,9 @@
 // Q = observed_queries + alt_queries when both are fixed (stable shapes), else the
 // batch maximum. Ground truth: models::relative_pose(pose[s], query pose).
 // Randomness comes only from `seed`: the same (episodes, seed) give the same batch.
+// T comes from `seed` alone and each sample's window and queries from
+// (seed, episode), so a global batch split over ranks (same seed on every rank)
+// is drawn exactly as one rank would draw it.
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -27,6 +30,7 @@ namespace chimera::data {
 
 struct BatchOptions {
   int64_t min_len = 50, max_len = 200;
+  std::vector<int64_t> lengths;  // if not empty, T is drawn uniformly from these instead (a segment plan)
   int64_t segments = 1;
   int64_t observed_queries = -1;
   int64_t alt_queries = -1;

@@ -34,8 +34,8 @@ void BatchLoader::work() {
     }
     try {
       const SamplerState s = sampler_.advance(start_, k);
-      const uint64_t seed = mix_seed(options_.seed, static_cast<uint64_t>(s.epoch), static_cast<uint64_t>(s.step),
-                                     static_cast<uint64_t>(sampler_.options().rank));
+      // Not rank-dependent: see BatchBuilder (one rank or many draw the same global batch).
+      const uint64_t seed = mix_seed(options_.seed, static_cast<uint64_t>(s.epoch), static_cast<uint64_t>(s.step));
       Batch b = builder_.build(sampler_.batch(s), seed);
       std::lock_guard<std::mutex> lock(mutex_);
       ready_.emplace(k, std::move(b));

@@ -4,7 +4,7 @@
 // `threads` workers build the batches ahead (at most `prefetch` ready or in
 // flight); next() returns them in sampler order whatever the threads, so the
 // stream is deterministic: batch k uses the sampler's batch at
-// advance(start, k) and the seed mix_seed(seed, epoch, step, rank).
+// advance(start, k) and the seed mix_seed(seed, epoch, step) (the same on every rank).
 // state() is the position of the batch the next next() call returns: store it
 // in checkpoints and pass it back as `start` to resume exactly.
 // "Data wait": the time next() spent blocked because no batch was ready.

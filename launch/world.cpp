@@ -41,6 +41,7 @@ World& World::init(const WorldOptions& options) {
 
 World::World(const WorldOptions& options) : hostname_(host_name()) {
   info_ = discover_world(process_env());
+  if (!info_.needs_mpi()) check_world_consistency(info_, 0, 1);
   if (info_.needs_mpi()) {
     int already = 0;
     MPI_Initialized(&already);
@@ -52,7 +53,7 @@ World::World(const WorldOptions& options) : hostname_(host_name()) {
       if (provided < MPI_THREAD_SERIALIZED) {
         MPI_Finalize();
         mpi_initialized_ = false;
-        throw std::runtime_error("launch: the MPI library does not support threads (MPI_THREAD_SERIALIZED needed)");
+        throw LaunchError("launch: the MPI library does not support threads (MPI_THREAD_SERIALIZED needed)");
       }
     } else {
       int provided = 0;
@@ -80,8 +81,10 @@ World::World(const WorldOptions& options) : hostname_(host_name()) {
   }
   const int gpus = options.use_cuda ? static_cast<int>(torch::cuda::device_count()) : 0;
   const char* visible = std::getenv("CUDA_VISIBLE_DEVICES");
+  const char* share = std::getenv("CHIMERA_SKIP_GPU_CHECK");
   const int index = select_cuda_device(info_.local_rank, info_.local_world_size, gpus,
-                                       visible ? std::optional<std::string>(visible) : std::nullopt);
+                                       visible ? std::optional<std::string>(visible) : std::nullopt,
+                                       share && std::string(share) == "1");
   if (index >= 0) {
     device_ = torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
     c10::impl::getDeviceGuardImpl(c10::DeviceType::CUDA)->setDevice(device_);

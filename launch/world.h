@@ -29,7 +29,7 @@ struct WorldOptions {
 class World {
  public:
   // Idempotent: later calls return the first world (their options are ignored).
-  // Throws std::runtime_error on an inconsistent launch (e.g. srun singletons).
+  // Throws LaunchError on an inconsistent launch (e.g. srun singletons).
   static World& init(const WorldOptions& options = {});
   static World& get() { return init(); }
 

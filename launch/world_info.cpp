@@ -2,7 +2,6 @@
 
 #include <cstdlib>
 #include <sstream>
-#include <stdexcept>
 
 namespace chimera::launch {
 namespace {
@@ -10,7 +9,7 @@ namespace {
 int parse_int(const EnvLookup& env, const std::string& key, int fallback, bool required) {
   auto value = env(key);
   if (!value || value->empty()) {
-    if (required) throw std::runtime_error("launch: environment variable " + key + " is not set");
+    if (required) throw LaunchError("launch: environment variable " + key + " is not set");
     return fallback;
   }
   try {
@@ -19,18 +18,20 @@ int parse_int(const EnvLookup& env, const std::string& key, int fallback, bool r
     if (used != value->size()) throw std::invalid_argument("trailing characters");
     return parsed;
   } catch (const std::exception&) {
-    throw std::runtime_error("launch: " + key + "='" + *value + "' is not an integer");
+    throw LaunchError("launch: " + key + "='" + *value + "' is not an integer");
   }
 }
 
 void check_range(const std::string& what, int index, const std::string& size_key, int size) {
-  if (size < 1) throw std::runtime_error("launch: " + size_key + " must be >= 1 (got " + std::to_string(size) + ")");
+  if (size < 1) throw LaunchError("launch: " + size_key + " must be >= 1 (got " + std::to_string(size) + ")");
   if (index < 0 || index >= size) {
     std::ostringstream os;
     os << "launch: " << what << " = " << index << " is outside [0, " << size << ") given by " << size_key;
-    throw std::runtime_error(os.str());
+    throw LaunchError(os.str());
   }
 }
+
+WorldInfo discover_launcher(const EnvLookup& env);
 
 }  // namespace
 
@@ -60,6 +61,13 @@ EnvLookup map_env(std::map<std::string, std::string> vars) {
 }
 
 WorldInfo discover_world(const EnvLookup& env) {
+  WorldInfo info = discover_launcher(env);
+  info.expected_world_size = parse_int(env, "CHIMERA_EXPECT_WORLD_SIZE", 0, false);
+  return info;
+}
+
+namespace {
+WorldInfo discover_launcher(const EnvLookup& env) {
   WorldInfo info;
   if (env("OMPI_COMM_WORLD_SIZE")) {
     info.launcher = Launcher::kMpirun;
@@ -88,15 +96,22 @@ WorldInfo discover_world(const EnvLookup& env) {
   }
   return info;  // single process
 }
+}  // namespace
 
 void check_world_consistency(const WorldInfo& expected, int mpi_rank, int mpi_world_size) {
+  if (expected.expected_world_size > 0 && mpi_world_size != expected.expected_world_size) {
+    std::ostringstream os;
+    os << "launch: world size " << mpi_world_size << " (" << to_string(expected.launcher)
+       << ") != CHIMERA_EXPECT_WORLD_SIZE=" << expected.expected_world_size << " the job was sized for";
+    throw LaunchError(os.str());
+  }
   if (expected.launcher == Launcher::kSlurm && mpi_world_size != expected.world_size) {
     std::ostringstream os;
     os << "launch: SLURM_NTASKS=" << expected.world_size << " but MPI sees a world of " << mpi_world_size
        << " process(es) (SLURM_PROCID=" << expected.rank << ", MPI rank " << mpi_rank
        << "): srun started the tasks as independent singletons that would each train alone. "
           "Launch with an MPI-aware srun (e.g. `srun --mpi=pmix`) or with mpirun.";
-    throw std::runtime_error(os.str());
+    throw LaunchError(os.str());
   }
   if (expected.launcher == Launcher::kMpirun &&
       (mpi_world_size != expected.world_size || mpi_rank != expected.rank)) {
@@ -104,26 +119,27 @@ void check_world_consistency(const WorldInfo& expected, int mpi_rank, int mpi_wo
     os << "launch: OMPI_COMM_WORLD_SIZE=" << expected.world_size << "/OMPI_COMM_WORLD_RANK=" << expected.rank
        << " disagree with MPI (size " << mpi_world_size << ", rank " << mpi_rank
        << "): the program was started by a different MPI than the one it links";
-    throw std::runtime_error(os.str());
+    throw LaunchError(os.str());
   }
   if (expected.launcher == Launcher::kSlurm && mpi_rank != expected.rank) {
     std::ostringstream os;
     os << "launch: SLURM_PROCID=" << expected.rank << " but MPI rank is " << mpi_rank;
-    throw std::runtime_error(os.str());
+    throw LaunchError(os.str());
   }
 }
 
 int select_cuda_device(int local_rank, int local_world_size, int visible_devices,
-                       const std::optional<std::string>& cuda_visible_devices) {
+                       const std::optional<std::string>& cuda_visible_devices, bool share_gpus) {
   if (visible_devices <= 0) return -1;
   if (local_world_size <= visible_devices) return local_rank;
+  if (share_gpus) return local_rank % visible_devices;
   // Each task sees exactly one GPU: the scheduler bound them (SLURM --gpus-per-task).
   if (visible_devices == 1 && cuda_visible_devices && !cuda_visible_devices->empty()) return 0;
   std::ostringstream os;
   os << "launch: " << local_world_size << " processes on this host but only " << visible_devices
      << " visible GPU(s) (CUDA_VISIBLE_DEVICES=" << cuda_visible_devices.value_or("<unset>")
      << "); start one process per GPU";
-  throw std::runtime_error(os.str());
+  throw LaunchError(os.str());
 }
 
 }  // namespace chimera::launch

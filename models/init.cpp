@@ -9,7 +9,10 @@ void trunc_normal_(torch::Tensor t, double std) {
 
 torch::nn::Linear make_linear(int64_t in, int64_t out, bool bias) {
   torch::nn::Linear linear(torch::nn::LinearOptions(in, out).bias(bias));
-  trunc_normal_(linear->weight);
+  {
+    torch::NoGradGuard no_grad;
+    torch::nn::init::xavier_uniform_(linear->weight);
+  }
   if (bias) {
     torch::NoGradGuard no_grad;
     linear->bias.zero_();

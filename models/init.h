@@ -1,12 +1,14 @@
 #pragma once
-// Weight initialisation shared by the modules of models/ (ViT / DINOv2 style).
+// Weight initialisation shared by the modules of models/ (MAE style: xavier-uniform linear
+// layers, truncated-normal 0.02 tokens and embeddings). Xavier scales with the width, so the
+// tiny test configs train as readily as the paper sizes.
 #include <torch/torch.h>
 
 namespace chimera::models {
 
 constexpr double kInitStd = 0.02;
 
-// A Linear layer with weight ~ N(0, 0.02^2) truncated at +-2 std and zero bias.
+// A Linear layer with xavier-uniform weight and zero bias.
 torch::nn::Linear make_linear(int64_t in, int64_t out, bool bias = true);
 
 // Fills `t` in place with N(0, std^2) truncated at +-2 std (no autograd).

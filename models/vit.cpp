@@ -41,7 +41,8 @@ torch::Tensor ViTImpl::resized_pos_embed(int64_t gh, int64_t gw) const {
   auto opts = torch::nn::functional::InterpolateFuncOptions().mode(torch::kBicubic).align_corners(false);
   if (options.pos_interp_offset > 0) {
     opts.scale_factor(std::vector<double>{(static_cast<double>(gh) + options.pos_interp_offset) / g,
-                                          (static_cast<double>(gw) + options.pos_interp_offset) / g});
+                                          (static_cast<double>(gw) + options.pos_interp_offset) / g})
+        .recompute_scale_factor(false);  // use the scale factor as given, like DINOv2 (and no warning)
   } else {
     opts.size(std::vector<int64_t>{gh, gw});
   }

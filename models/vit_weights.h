@@ -20,7 +20,8 @@ using StateDict = std::map<std::string, torch::Tensor>;
 // Throws std::runtime_error naming `path` when the file is unreadable or not such a dict.
 StateDict read_state_dict(const std::string& path);
 
-// Writes `dict` so that Python's torch.load(path) returns a {str: Tensor} dict.
+// Writes `dict` so that Python's torch.load(path, weights_only=False) returns a {str: Tensor}
+// dict (LibTorch's pickler tags the dict type with a global that weights_only=True refuses).
 void write_state_dict(const StateDict& dict, const std::string& path);
 
 // Every parameter and buffer of `module` under its dotted name ("blocks.0.attn.qkv.weight").

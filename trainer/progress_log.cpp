@@ -1,6 +1,5 @@
 #include "trainer/progress_log.h"
 
-#include <fmt/format.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -8,11 +7,20 @@
 namespace chimera::trainer {
 namespace {
 
+// printf into a std::string (LibTorch bundles its own fmt headers, which clash
+// with the system library, so the trainer stays with the C library).
+template <class... Args>
+std::string format(const char* pattern, Args... args) {
+  char buffer[512];
+  std::snprintf(buffer, sizeof(buffer), pattern, args...);
+  return buffer;
+}
+
 std::string format_duration(double seconds) {
-  const auto s = static_cast<int64_t>(seconds);
-  if (s >= 3600) return fmt::format("{}h{:02d}m", s / 3600, (s % 3600) / 60);
-  if (s >= 60) return fmt::format("{}m{:02d}s", s / 60, s % 60);
-  return fmt::format("{}s", s);
+  const auto s = static_cast<long long>(seconds);
+  if (s >= 3600) return format("%lldh%02lldm", s / 3600, (s % 3600) / 60);
+  if (s >= 60) return format("%lldm%02llds", s / 60, s % 60);
+  return format("%llds", s);
 }
 
 }  // namespace
@@ -39,15 +47,16 @@ void ProgressLog::on_step(const StepReport& r) {
   const double per_step = elapsed / static_cast<double>(std::max<int64_t>(1, r.step - first_step_));
   const double eta = per_step * static_cast<double>(total_steps_ - r.step);
   std::string components;
-  for (const auto& [name, value] : r.components) components += fmt::format(" {} {:.4g}", name, value);
+  for (const auto& [name, value] : r.components) components += format(" %s %.4g", name.c_str(), value);
   const double window = std::max(window_s_, 1e-9);
-  std::string line = fmt::format(
-      "[{}] step {}/{} loss {:.4g} ({}) lr {:.3g} |g| {:.3g} {:.3g} seq/s {:.4g} frames/s data-wait {:.0f}% "
-      "all-reduce {:.0f}%{} eta {}",
-      stage_, r.step, total_steps_, r.loss, components.empty() ? "" : components.substr(1), r.lr, r.grad_norm,
-      window_sequences_ / window, window_frames_ / window, 100.0 * window_wait_s_ / window,
-      100.0 * window_allreduce_s_ / window, r.bad_steps ? fmt::format(" bad-steps {}", r.bad_steps) : "",
-      format_duration(eta));
+  const std::string bad = r.bad_steps ? format(" bad-steps %lld", static_cast<long long>(r.bad_steps)) : "";
+  std::string line = format(
+      "[%s] step %lld/%lld loss %.4g (%s) lr %.3g |g| %.3g %.3g seq/s %.4g frames/s data-wait %.0f%% "
+      "all-reduce %.0f%%%s eta %s",
+      stage_.c_str(), static_cast<long long>(r.step), static_cast<long long>(total_steps_), r.loss,
+      components.empty() ? "" : components.substr(1).c_str(), r.lr, r.grad_norm, window_sequences_ / window,
+      window_frames_ / window, 100.0 * window_wait_s_ / window, 100.0 * window_allreduce_s_ / window, bad.c_str(),
+      format_duration(eta).c_str());
   if (tty_) {
     const double fraction = static_cast<double>(r.step) / static_cast<double>(std::max<int64_t>(1, total_steps_));
     const int filled = static_cast<int>(20 * fraction);

@@ -15,15 +15,6 @@
 namespace chimera::trainer {
 namespace {
 
-torch::Device pick_device(const config::TrainConfig& train) {
-  auto& world = launch::World::init({/*use_cuda=*/train.device != "cpu"});
-  if (train.device == "cuda" && !world.device().is_cuda()) {
-    throw std::invalid_argument("train.device=cuda but no CUDA device is visible to rank " +
-                                std::to_string(world.rank()));
-  }
-  return world.device();
-}
-
 // checkpoints/ agrees through this (it must not depend on launch/).
 checkpoints::Collective collective_over(launch::CommunicatorPtr comm) {
   checkpoints::Collective collective;
@@ -45,13 +36,23 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 }  // namespace
 
+torch::Device training_device(const config::TrainConfig& train) {
+  auto& world = launch::World::init({/*use_cuda=*/train.device != "cpu"});
+  if (train.device == "cuda" && !world.device().is_cuda()) {
+    throw std::invalid_argument("train.device=cuda but no CUDA device is visible to rank " +
+                                std::to_string(world.rank()));
+  }
+  if (train.device == "cpu") return torch::Device(torch::kCPU);
+  return world.device();
+}
+
 TrainingSession::TrainingSession(const config::Config& config, SessionSetup setup, torch::nn::Module& module,
                                  std::string module_name)
     : config_(config),
       setup_(std::move(setup)),
       module_(module),
       module_name_(std::move(module_name)),
-      device_(pick_device(config.train)),
+      device_(training_device(config.train)),
       guard_(config.train.max_bad_steps),
       started_(std::chrono::steady_clock::now()) {
   auto& world = launch::World::get();

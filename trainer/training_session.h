@@ -51,6 +51,10 @@ class GradReducer;
 // SLURM scripts requeue on it and the next run resumes with checkpoint.resume=auto.
 inline constexpr int kRequeueExitCode = 75;
 
+// Initializes the world (once) and returns this rank's device for train.device
+// (auto: its GPU when CUDA sees one, else CPU). Models go there before the session.
+torch::Device training_device(const config::TrainConfig& train);
+
 // What a stage's step computed on this rank (all scalars detached).
 struct StepOutput {
   torch::Tensor loss;                               // the optimized loss, local mean

@@ -191,3 +191,21 @@ TEST(CheckpointRoundTrip, WorldSizeChangeIsRefusedWithAClearMessage) {
 
 }  // namespace
 }  // namespace chimera::checkpoints::testing
+
+namespace chimera::checkpoints::testing {
+namespace {
+
+TEST(Manifest, ConfigTextRoundTripsExactly) {
+  for (const std::string& config : {std::string(""), std::string("a: 1"), std::string("a: 1\n\n\n"),
+                                   std::string("  lead: x\ntrail: y   \n"), std::string("tab:\t1\n"),
+                                   std::string("x: \"quoted\"\n# comment\nlist: [1, 2]\n")}) {
+    Manifest m;
+    m.config = config;
+    m.ranks.resize(1);
+    const Manifest back = Manifest::from_yaml(m.to_yaml(), "test");
+    EXPECT_EQ(back.config, config) << m.to_yaml();
+  }
+}
+
+}  // namespace
+}  // namespace chimera::checkpoints::testing

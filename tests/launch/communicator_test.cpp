@@ -130,6 +130,41 @@ TEST(Communicator, MpiRefusesCudaTensorsWithAMessage) {
   EXPECT_THROW(comm().all_reduce(t), CollectiveError);
 }
 
+// NCCL on CUDA tensors: needs a world of >= 2 ranks with a GPU each.
+TEST(Communicator, NcclCollectives_CUDA) {
+  auto& world = World::get();
+  if (world.size() == 1 || !torch::cuda::is_available() ||
+      static_cast<int>(torch::cuda::device_count()) < world.local_size())
+    GTEST_SKIP() << "needs mpirun with one GPU per rank";
+  const torch::Device device(torch::kCUDA, static_cast<c10::DeviceIndex>(world.local_rank()));
+  CommunicatorOptions options;
+  options.backend = "nccl";
+  options.timeout_s = 60;
+  auto nccl = world.new_communicator(options, device);
+  ASSERT_EQ(nccl->backend(), "nccl");
+  const int r = nccl->rank(), n = nccl->size();
+  auto cuda = torch::TensorOptions().device(device);
+  auto t = torch::full({1 << 20}, static_cast<float>(r + 1), cuda);
+  auto work = nccl->all_reduce_async(t, ReduceOp::kSum, "nccl test");
+  work->wait();  // orders the current stream; the read below is on it
+  EXPECT_EQ(t[12345].item<float>(), n * (n + 1) / 2.0f);
+  auto a = torch::full({8}, static_cast<float>(r + 1), cuda.dtype(torch::kBFloat16));
+  nccl->all_reduce(a, ReduceOp::kAvg);
+  EXPECT_FLOAT_EQ(a[0].item<float>(), (n + 1) / 2.0f);
+  auto m = torch::full({3}, r, cuda.dtype(torch::kLong));
+  nccl->all_reduce(m, ReduceOp::kMax);
+  EXPECT_EQ(m[2].item<int64_t>(), n - 1);
+  auto b = torch::full({5}, static_cast<float>(r * 10), cuda);
+  nccl->broadcast(b, n - 1);
+  EXPECT_EQ(b[4].item<float>(), (n - 1) * 10.0f);
+  auto g = nccl->all_gather(torch::full({2}, static_cast<float>(r), cuda));  // (n, 2)
+  for (int p = 0; p < n; ++p) EXPECT_EQ(g[p][1].item<float>(), static_cast<float>(p));
+  EXPECT_TRUE(any_rank_flagged(*nccl, r == 0));
+  nccl->barrier();
+  auto cpu = torch::zeros({1});
+  EXPECT_THROW(nccl->all_reduce(cpu), CollectiveError);
+}
+
 TEST(Signals, SigtermAndSigusr1SetTheStopFlag) {
   install_stop_handlers();
   clear_stop_request();
@@ -168,7 +203,9 @@ TEST(RankZero, CheckedPropagatesRankZeroFailureToEveryRank) {
     FAIL() << "no exception";
   } catch (const std::runtime_error& e) {
     EXPECT_TRUE(contains(e.what(), "disk full"));
-    if (comm().rank() != 0) EXPECT_TRUE(contains(e.what(), "rank 0 failed"));
+    if (comm().rank() != 0) {
+      EXPECT_TRUE(contains(e.what(), "rank 0 failed"));
+    }
   }
   comm().barrier();  // still in step afterwards
 }

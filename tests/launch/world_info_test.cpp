@@ -76,6 +76,22 @@ TEST(WorldInfo, RefusesSlurmSingletons) {
   EXPECT_NO_THROW(check_world_consistency(info, 2, 4));
 }
 
+TEST(WorldInfo, ChecksTheWorldSizeTheJobWasSizedFor) {
+  auto info = discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "2"}, {"OMPI_COMM_WORLD_RANK", "0"},
+                                      {"CHIMERA_EXPECT_WORLD_SIZE", "8"}}));
+  EXPECT_EQ(info.expected_world_size, 8);
+  try {
+    check_world_consistency(info, 0, 2);
+    FAIL() << "wrong size accepted";
+  } catch (const LaunchError& e) {
+    EXPECT_NE(std::string(e.what()).find("CHIMERA_EXPECT_WORLD_SIZE=8"), std::string::npos) << e.what();
+  }
+  // A single task under SLURM needs no MPI; many do.
+  EXPECT_FALSE(discover_world(map_env({{"SLURM_NTASKS", "1"}, {"SLURM_PROCID", "0"}})).needs_mpi());
+  EXPECT_TRUE(discover_world(map_env({{"SLURM_NTASKS", "2"}, {"SLURM_PROCID", "0"}})).needs_mpi());
+  EXPECT_TRUE(discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "1"}, {"OMPI_COMM_WORLD_RANK", "0"}})).needs_mpi());
+}
+
 TEST(WorldInfo, RefusesAnMpirunOfAnotherMpi) {
   auto info = discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "2"}, {"OMPI_COMM_WORLD_RANK", "1"}}));
   EXPECT_THROW(check_world_consistency(info, 0, 1), std::runtime_error);
@@ -88,7 +104,8 @@ TEST(WorldInfo, OneGpuPerProcess) {
   EXPECT_EQ(select_cuda_device(1, 2, 8, std::nullopt), 1);
   // SLURM binds one GPU per task: every task sees device 0.
   EXPECT_EQ(select_cuda_device(3, 4, 1, std::string("3")), 0);
-  EXPECT_THROW(select_cuda_device(2, 4, 2, std::string("0,1")), std::runtime_error);
+  EXPECT_THROW(select_cuda_device(2, 4, 2, std::string("0,1")), LaunchError);
+  EXPECT_EQ(select_cuda_device(3, 4, 2, std::string("0,1"), /*share_gpus=*/true), 1);  // CHIMERA_SKIP_GPU_CHECK=1
 }
 
 }  // namespace

@@ -11,6 +11,13 @@
 namespace chimera::models {
 namespace {
 
+// Tiny CPU tensors gain nothing from intra-op threads, and on a loaded machine OpenMP barriers
+// make them many times slower: the whole models suite runs single-threaded.
+const bool kSingleThreaded = [] {
+  torch::set_num_threads(1);
+  return true;
+}();
+
 // softmax(q k^T / sqrt(d) + log(allowed)) v, written out.
 torch::Tensor reference(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
                         const torch::Tensor& allowed /* (N or 1, 1, Lq, Lk) bool or undefined */) {

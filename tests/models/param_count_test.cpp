@@ -45,16 +45,8 @@ TEST(PaperSize, ObservationEncoderAndDecoder) {
   EXPECT_EQ(count_parameters(*MimHead(MimHeadOptions{})), kMim);
 }
 
-// The big ones are built in bfloat16 to halve the memory of the test; the count is the same.
-class BigModels : public ::testing::Test {
- protected:
-  void SetUp() override {
-    saved_ = torch::get_default_dtype();
-    torch::set_default_dtype(caffe2::TypeMeta::Make<c10::BFloat16>());
-  }
-  void TearDown() override { torch::set_default_dtype(saved_); }
-  caffe2::TypeMeta saved_;
-};
+// The big ones (2.1 GB and 3.2 GB of float32) are built one at a time and freed.
+class BigModels : public ::testing::Test {};
 
 TEST_F(BigModels, KinaemaAndStudentTotal) {
   Kinaema k(KinaemaOptions{});
@@ -64,14 +56,13 @@ TEST_F(BigModels, KinaemaAndStudentTotal) {
   EXPECT_EQ(kObsEncoder + kKinaema + kDecoder, 584117900);
 }
 
-TEST_F(BigModels, LbhtAndHistoryTransformer) {
-  {
-    HistoryTransformer lbht(HistoryTransformerOptions{});
-    EXPECT_EQ(count_parameters(*lbht), kLbht);
-  }
-  HistoryTransformerOptions ht;
-  ht.bottleneck = false;
-  EXPECT_EQ(count_parameters(*HistoryTransformer(ht)), kLbht - 20 * 3072);
+TEST_F(BigModels, LbhtAndTeacherTotal) {
+  HistoryTransformer lbht(HistoryTransformerOptions{});
+  EXPECT_EQ(count_parameters(*lbht), kLbht);
+  // The History Transformer is the LBHT minus the S x E bottleneck tokens (checked at tiny size).
+  auto tiny_lbht = testing::tiny_transformer_options(true), tiny_ht = testing::tiny_transformer_options(false);
+  EXPECT_EQ(count_parameters(*HistoryTransformer(tiny_lbht)) - count_parameters(*HistoryTransformer(tiny_ht)),
+            tiny_lbht.tokens * tiny_lbht.dim);
   // Teacher total: obs encoder + LBHT + decoder (goal ViT with mask_token) + MIM: 862,208,600.
   EXPECT_EQ(kObsEncoder + kLbht + (kDecoder + 384) + kMim, 862208600);
 }

@@ -38,13 +38,23 @@ TEST_F(PoseDecoderTest, OutputShape) {
   EXPECT_THROW(decoder->forward(torch::randn({2, 4, 30}), goals_a), c10::Error);
 }
 
+// d(output)/d(goal images) for a given memory.
+torch::Tensor goal_gradient(PoseDecoder& decoder, const torch::Tensor& memory, const torch::Tensor& goals) {
+  auto g = goals.clone().requires_grad_(true);
+  decoder->forward(memory, g).sum().backward();
+  return g.grad();
+}
+
 TEST_F(PoseDecoderTest, NoResidualFromTheGoalEncoder) {
   // Memory of zeros: every memory token is the same, so the cross-attention output is the same
   // for every goal patch; with no residual, the goal image cannot reach the output at all.
   auto zeros = torch::zeros({2, 4, 32});
-  EXPECT_TRUE(torch::allclose(decoder->forward(zeros, goals_a), decoder->forward(zeros, goals_b), 1e-5, 1e-6));
-  // With an informative memory the goal matters, and the memory itself matters.
-  EXPECT_FALSE(torch::allclose(decoder->forward(memory, goals_a), decoder->forward(memory, goals_b), 1e-4, 1e-4));
+  EXPECT_TRUE(torch::allclose(decoder->forward(zeros, goals_a), decoder->forward(zeros, goals_b), 0.0, 1e-6));
+  EXPECT_LT(goal_gradient(decoder, zeros, goals_a).abs().max().item<float>(), 1e-9f);
+  // With an informative memory the goal matters (through the attention weights only), and the
+  // memory itself matters.
+  EXPECT_GT(goal_gradient(decoder, memory, goals_a).abs().max().item<float>(), 1e-7f);
+  EXPECT_GT((decoder->forward(memory, goals_a) - decoder->forward(memory, goals_b)).abs().max().item<float>(), 1e-6f);
   EXPECT_FALSE(torch::allclose(decoder->forward(zeros, goals_a), decoder->forward(memory, goals_a), 1e-4, 1e-4));
 }
 

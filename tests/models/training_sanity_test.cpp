@@ -2,6 +2,9 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <cstdlib>
+#include <iostream>
+
 #include "models/losses.h"
 #include "tests/models/tiny_models.h"
 
@@ -11,6 +14,16 @@ namespace {
 struct Batch {
   torch::Tensor images, odometry, goals, target;
 };
+
+constexpr int kSteps = 300;
+constexpr double kLr = 3e-3;
+
+// Linear learning-rate decay to 0 over kSteps: lets the L1 losses settle instead of hovering.
+void set_lr(torch::optim::AdamW& opt, int step) {
+  for (auto& group : opt.param_groups()) {
+    static_cast<torch::optim::AdamWOptions&>(group.options()).lr(kLr * (1.0 - static_cast<double>(step) / kSteps));
+  }
+}
 
 Batch fixed_batch() {
   torch::manual_seed(123);
@@ -27,9 +40,10 @@ TEST(TrainingSanity, TinyStudentOverfitsOneBatch) {
   torch::manual_seed(0);
   StudentModel s(testing::tiny_student_options());
   auto teacher_target = torch::randn({2, 4, 32}) * 0.1;  // stands in for B̃
-  torch::optim::AdamW opt(s->parameters(), torch::optim::AdamWOptions(2e-3).weight_decay(0.0));
+  torch::optim::AdamW opt(s->parameters(), torch::optim::AdamWOptions(kLr).weight_decay(0.0));
   double first = 0, last = 0;
-  for (int step = 0; step < 300; ++step) {
+  for (int step = 0; step < kSteps; ++step) {
+    set_lr(opt, step);
     auto obs = s->encode_frames(b.images, b.odometry);
     auto m = s->init_memory(2);
     torch::Tensor dist = torch::zeros({});
@@ -43,6 +57,7 @@ TEST(TrainingSanity, TinyStudentOverfitsOneBatch) {
     opt.step();
     if (step == 0) first = loss.item<double>();
     last = loss.item<double>();
+    if (std::getenv("CHIMERA_TEST_VERBOSE") && step % 50 == 0) std::cerr << step << " " << last << "\n";
   }
   EXPECT_LT(last, first / 10.0) << "first " << first << " last " << last;
 }
@@ -53,9 +68,10 @@ TEST(TrainingSanity, TinyTeacherOverfitsOneBatch) {
   TeacherModel t(testing::tiny_teacher_options());
   auto mask = torch::tensor({1, 0, 1, 0, 0, 1, 1, 0, 1, 1, 0, 0, 0, 1, 0, 1}, torch::kBool).view({2, 2, 4});
   auto lengths = torch::tensor({6, 4});
-  torch::optim::AdamW opt(t->parameters(), torch::optim::AdamWOptions(2e-3).weight_decay(0.0));
+  torch::optim::AdamW opt(t->parameters(), torch::optim::AdamWOptions(kLr).weight_decay(0.0));
   double first = 0, last = 0;
-  for (int step = 0; step < 300; ++step) {
+  for (int step = 0; step < kSteps; ++step) {
+    set_lr(opt, step);
     auto mem = t->memory(t->encode_frames(b.images, b.odometry), lengths);
     auto loss = rpe_loss(t->decode(mem, b.goals), b.target) + mim_loss(t->mim(mem, b.goals, mask), b.goals, mask, 14);
     opt.zero_grad();
@@ -63,6 +79,7 @@ TEST(TrainingSanity, TinyTeacherOverfitsOneBatch) {
     opt.step();
     if (step == 0) first = loss.item<double>();
     last = loss.item<double>();
+    if (std::getenv("CHIMERA_TEST_VERBOSE") && step % 50 == 0) std::cerr << step << " " << last << "\n";
   }
   EXPECT_LT(last, first / 10.0) << "first " << first << " last " << last;
 }

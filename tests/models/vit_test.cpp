@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 
@@ -209,6 +210,39 @@ TEST(ViT, FreezeSwitch) {
   vit->forward(torch::randn({1, 3, 28, 28})).sum().backward();
   EXPECT_TRUE(vit->patch_proj_->weight.grad().defined());
   EXPECT_GT(vit->blocks_->ptr(0)->named_parameters()["attn.qkv.weight"].grad().abs().sum().item<float>(), 0.0f);
+}
+
+}  // namespace
+}  // namespace chimera::models
+
+namespace chimera::models {
+namespace {
+
+// Interop with Python's torch.save / torch.load (skipped where python3 has no torch).
+TEST_F(ViTWeights, PythonTorchSaveRoundTrip) {
+  if (std::system("python3 -c 'import torch' > /dev/null 2>&1") != 0) GTEST_SKIP() << "python3 with torch not found";
+  const ViTOptions o = tiny_vit();
+  StateDict d = make_dict(o);
+  write_state_dict(d, path);
+  const std::string doubled = path + ".py.pt", ordered = path + ".od.pt";
+  // Python reads our file and writes it back doubled, as a plain dict (the documented export)
+  // and as an OrderedDict (what a bare model.state_dict() would give).
+  const std::string cmd = "python3 -c \"import torch, collections; d = torch.load('" + path +
+                          "', weights_only=False); d = {k: (2 * v).contiguous() for k, v in d.items()}; torch.save(d, '" + doubled +
+                          "'); torch.save(collections.OrderedDict(d), '" + ordered + "')\"";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  ViT vit(o);
+  vit->load_weights(doubled);
+  EXPECT_TRUE(vit->named_parameters()["blocks.0.attn.qkv.weight"].equal(2 * d.at("blocks.0.attn.qkv.weight")));
+  EXPECT_TRUE(vit->named_parameters()["pos_embed"].equal(2 * d.at("pos_embed")));
+  try {
+    read_state_dict(ordered);
+    SUCCEED();  // a LibTorch that reads OrderedDicts is fine too
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(ordered), std::string::npos) << e.what();
+  }
+  std::remove(doubled.c_str());
+  std::remove(ordered.c_str());
 }
 
 }  // namespace

@@ -84,13 +84,69 @@ def test_deterministic(episode_file, tmp_path):
     assert open(again, "rb").read() == open(episode_file, "rb").read()
 
 
-def test_bad_input_is_one_line_exit_1(tmp_path):
-    bad = tmp_path / "bad.h5"
-    bad.write_text("not an hdf5 file")
-    # `bench simulate` does not read files; use the reader through a tiny C++-free path: simulate into a
-    # directory that is a file -> runtime error, exit 1, one line.
+def verify(path):
+    return subprocess.run([BIN, "simulate", "--verify", str(path)], capture_output=True, text=True, timeout=120)
+
+
+def one_line_error(r, *fragments):
+    assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("chimera: error:"), r.stderr
+    for frag in fragments:
+        assert frag in lines[0], lines[0]
+
+
+def test_verify_accepts_good_file(episode_file):
+    r = verify(episode_file)
+    assert r.returncode == 0 and "ok" in r.stdout, r.stderr
+
+
+def test_bad_inputs_are_one_line_exit_1(episode_file, tmp_path):
+    one_line_error(verify(tmp_path / "missing.h5"), "missing.h5", "no such file")
+    (tmp_path / "text.h5").write_text("not an hdf5 file")
+    one_line_error(verify(tmp_path / "text.h5"), "text.h5", "not an HDF5 file")
+    data = open(episode_file, "rb").read()
+    (tmp_path / "cut.h5").write_bytes(data[: len(data) // 2])
+    one_line_error(verify(tmp_path / "cut.h5"), "cut.h5")
+
+    def edited(name, edit):
+        path = tmp_path / name
+        path.write_bytes(data)
+        with h5py.File(path, "r+") as f:
+            edit(f)
+        return path
+
+    def drop(f):
+        del f["alt/first_seen"]
+    one_line_error(verify(edited("nods.h5", drop)), "nods.h5", "alt/first_seen", "missing dataset")
+
+    def version(f):
+        f.attrs["schema_version"] = 7
+    one_line_error(verify(edited("ver.h5", version)), "ver.h5", "schema_version 7")
+
+    def dtype(f):
+        del f["frames/pose"]
+        f["frames/pose"] = np.zeros((3, 40, 7), np.float64)
+    one_line_error(verify(edited("dtype.h5", dtype)), "dtype.h5", "frames/pose", "wrong dtype")
+
+    def shape(f):
+        del f["frames/odometry"]
+        f["frames/odometry"] = np.zeros((3, 39, 7), np.float32)
+    one_line_error(verify(edited("shape.h5", shape)), "shape.h5", "frames/odometry", "wrong shape")
+
+    def length(f):
+        f["episodes/length"][1] = 41
+    one_line_error(verify(edited("len.h5", length)), "len.h5", "episodes/length[1] = 41")
+
+    def first_seen(f):
+        f["alt/first_seen"][2, 0] = 40
+    one_line_error(verify(edited("fs.h5", first_seen)), "fs.h5", "alt/first_seen[2, 0] = 40")
+
+
+def test_failed_simulate_is_one_line_exit_1(tmp_path):
     blocker = tmp_path / "blocker"
     blocker.write_text("x")
     r = simulate(str(blocker / "x.h5"))
     assert r.returncode == 1
-    assert r.stderr.strip().count("\n") == 0 and "chimera: error:" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "chimera: error:" in r.stderr
+    assert not (blocker / "x.h5").exists()

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 #include <torch/torch.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -12,6 +13,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "checkpoints/durable_file.h"
 #include "trainer/eval/eval_results.h"
 #include "trainer/eval/memory_stability.h"
 #include "trainer/eval/predictions_h5.h"
@@ -22,12 +24,32 @@
 namespace chimera::trainer {
 namespace {
 namespace fs = std::filesystem;
+// Only fs::path is used from <filesystem>: the LibTorch wheel exports its own
+// copies of the std::filesystem operations (see checkpoints/durable_file.h), so
+// the tests use POSIX calls and durable::remove_tree.
+using checkpoints::durable::remove_tree;
 
-// A fresh directory per test under the system temp dir.
+bool is_plain_file(const fs::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+bool path_exists(const fs::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0;
+}
+int64_t size_of(const fs::path& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 ? static_cast<int64_t>(st.st_size) : -1;
+}
+void make_dir(const fs::path& p) { ASSERT_EQ(::mkdir(p.c_str(), 0755), 0) << p; }
+
+// A fresh directory per test under $TMPDIR (or /tmp).
 fs::path temp_dir(const std::string& name) {
-  const auto dir = fs::temp_directory_path() / ("chimera_eval_report_" + std::to_string(::getpid()) + "_" + name);
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const char* tmp = std::getenv("TMPDIR");
+  const auto dir = fs::path(tmp && *tmp ? tmp : "/tmp") /
+                   ("chimera_eval_report_" + std::to_string(::getpid()) + "_" + name);
+  remove_tree(dir);
+  make_dir(dir);
   return dir;
 }
 
@@ -131,7 +153,7 @@ TEST(EvalReport, ResultsJsonRoundTrips) {
   EXPECT_TRUE(back == r);
   EXPECT_EQ(results_to_json_text(back), results_to_json_text(r));
   EXPECT_NE(read_text(dir / "results.json").find("\"percent\""), std::string::npos);
-  fs::remove_all(dir);
+  remove_tree(dir);
 }
 
 TEST(EvalReport, ResultsJsonErrorsNameTheFile) {
@@ -145,7 +167,7 @@ TEST(EvalReport, ResultsJsonErrorsNameTheFile) {
     EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
   }
   EXPECT_THROW(read_results_json((dir / "missing.json").string()), std::runtime_error);
-  fs::remove_all(dir);
+  remove_tree(dir);
 }
 
 TEST(EvalReport, MarkdownTableLaidOutLikeTable1) {
@@ -188,7 +210,7 @@ TEST(EvalReport, RenderReportWritesJsonMarkdownAndFivePngs) {
   r.created_utc.clear();
   const auto md_path = render_report(r, dir.string());
   EXPECT_EQ(fs::path(md_path), dir / "report.md");
-  ASSERT_TRUE(fs::is_regular_file(dir / "results.json"));
+  ASSERT_TRUE(is_plain_file(dir / "results.json"));
   const auto back = read_results_json((dir / "results.json").string());
   EXPECT_EQ(back.chimera_version, CHIMERA_VERSION);
   EXPECT_FALSE(back.created_utc.empty());
@@ -198,12 +220,12 @@ TEST(EvalReport, RenderReportWritesJsonMarkdownAndFivePngs) {
   const std::pair<uint32_t, uint32_t> line{1000, 600}, matrix{420 * 2 + 180, 520};
   for (const auto& f : figure_specs()) {
     const auto png = dir / "figures" / f.file;
-    ASSERT_TRUE(fs::is_regular_file(png)) << png;
-    EXPECT_GT(fs::file_size(png), 1000u) << png;
+    ASSERT_TRUE(is_plain_file(png)) << png;
+    EXPECT_GT(size_of(png), 1000) << png;
     EXPECT_EQ(png_size(png), std::string(f.file).rfind("fig3", 0) == 0 ? matrix : line) << png;
   }
-  EXPECT_FALSE(fs::exists(dir / "figures" / "plot_report.log"));
-  fs::remove_all(dir);
+  EXPECT_FALSE(path_exists(dir / "figures" / "plot_report.log"));
+  remove_tree(dir);
 }
 
 // Restores an environment variable when the test ends.
@@ -239,21 +261,21 @@ TEST(EvalReport, MissingPlotToolsAreNamed) {
   }
   {
     const auto empty = dir / "empty_bin";
-    fs::create_directories(empty);
+    make_dir(empty);
     EnvGuard path("PATH", empty.string());
     EXPECT_NE(error_of([&] { render_figures(json, (dir / "f").string()); }).find("python3"), std::string::npos);
   }
   {
     // A python3 whose matplotlib import fails: the script's exit code 3.
     const auto fake = dir / "fake_bin";
-    fs::create_directories(fake);
+    make_dir(fake);
     std::ofstream(fake / "python3") << "#!/bin/sh\necho 'No module named matplotlib' >&2\nexit 3\n";
-    fs::permissions(fake / "python3", fs::perms::owner_all);
+    ::chmod((fake / "python3").c_str(), 0755);
     EnvGuard path("PATH", fake.string());
     const auto msg = error_of([&] { render_figures(json, (dir / "f").string()); });
     EXPECT_NE(msg.find("matplotlib is missing"), std::string::npos) << msg;
   }
-  fs::remove_all(dir);
+  remove_tree(dir);
 }
 
 PoseErrors errors_of(std::vector<double> t, std::vector<double> r) {
@@ -386,7 +408,7 @@ TEST(EvalReport, PredictionsFileForPython) {
     w.close();
   }
   check_predictions(path);
-  fs::remove_all(dir);
+  remove_tree(dir);
 }
 
 TEST(EvalReport, PredictionsErrorsNameTheFile) {
@@ -395,7 +417,7 @@ TEST(EvalReport, PredictionsErrorsNameTheFile) {
   const auto msg = error_of([&] { PredictionsWriter w(path, {"m"}); });
   EXPECT_NE(msg.find(path), std::string::npos) << msg;
   EXPECT_NE(error_of([&] { read_predictions(path); }).find(path), std::string::npos);
-  fs::remove_all(dir);
+  remove_tree(dir);
 }
 
 }  // namespace

@@ -4,50 +4,41 @@
 #include <chrono>
 #include <iostream>
 
-#include "data/simulator.h"
+#include "data/episode_file.h"
+#include "trainer/simulate_stage.h"
 #include "trainer/cli/command.h"
 
 namespace chimera::cli {
 namespace {
 
-data::SimulateOptions simulate_options(const config::Config& config) {
-  const auto& d = config.data;
-  data::SimulateOptions o;
-  o.split = d.split;
-  o.out = !d.out.empty() ? d.out : (d.split == "train" ? d.train : d.split == "val" ? d.val : d.test);
-  o.episodes = d.episodes;
-  o.seed = d.seed;
-  o.threads = d.threads;
-  o.compression = d.compression;
-  o.episode.length = d.episode_length;
-  o.episode.alt_count = d.alt_per_episode;
-  o.episode.alt_radius_m = d.alt_radius_m;
-  o.episode.odometry_noise = d.odometry_noise;
-  o.episode.motion.forward_m = d.forward_m;
-  o.episode.motion.turn_deg = d.turn_deg;
-  o.episode.motion.radius_m = d.agent_radius_m;
-  o.episode.camera.image_size = d.image_size;
-  o.episode.camera.hfov_deg = d.hfov_deg;
-  o.episode.camera.camera_height = d.camera_height_m;
-  o.config = config::to_yaml(config);
-  return o;
+// `--verify FILE`: validates an episode file completely (schema, every episode's rows).
+int verify(const std::string& path) {
+  data::EpisodeFile file(path);
+  const auto& info = file.info();
+  for (int64_t e = 0; e < info.episodes; ++e) {
+    file.read_rgb(e, 0, info.lengths[e]);
+    file.read_poses(e);
+    file.read_odometry(e);
+    file.read_alt_poses(e);
+    file.read_alt_first_seen(e);
+  }
+  std::cout << path << ": ok (" << info.split << ", " << info.episodes << " episodes x " << info.length << " steps, "
+            << info.alt_per_episode << " alternative views, " << info.image_size << "px, " << info.simulator << ")"
+            << std::endl;
+  return 0;
 }
 
 }  // namespace
 
 void add_simulate_command(CommandSet& commands) {
   static CommonArgs args;
-  commands.add("simulate", "Generate Mem-RPE episodes with the built-in simulator into HDF5", args, [] {
-    const config::Config config = args.load();
-    const auto options = simulate_options(config);
-    std::cout << "simulate: " << options.episodes << " " << options.split << " episodes x " << options.episode.length
-              << " steps (+" << options.episode.alt_count << " alternative views), " << options.episode.camera.image_size
-              << "px -> " << options.out << std::endl;
-    const auto result = data::simulate_split(options);
-    std::cout << "simulate: wrote " << result.path << " (" << result.frames << " frames in " << result.seconds
-              << " s, data sha256 " << result.manifest.value("data_sha256", "") << ")" << std::endl;
+  static std::string verify_path;
+  CLI::App* sub = commands.add("simulate", "Generate Mem-RPE episodes with the built-in simulator into HDF5", args, [] {
+    if (!verify_path.empty()) return verify(verify_path);
+    trainer::run_simulation(args.load());
     return 0;
   });
+  sub->add_option("--verify", verify_path, "validate an existing episode file instead of simulating");
 }
 
 }  // namespace chimera::cli

@@ -1,14 +1,13 @@
-// `chimera train-teacher`: Train the LBHT teacher (or History Transformer) with L_RPE + L_MIM.
+// `chimera train-teacher`: train the LBHT teacher (or the History Transformer).
 #include "trainer/cli/command.h"
+#include "trainer/teacher_stage.h"
 
 namespace chimera::cli {
 
 void add_train_teacher_command(CommandSet& commands) {
   static CommonArgs args;
-  commands.add("train-teacher", "Train the LBHT teacher (or History Transformer) with L_RPE + L_MIM", args, [] {
-    args.load();  // validate the config even before the stage exists
-    return not_implemented("train-teacher");
-  });
+  commands.add("train-teacher", "Train the LBHT teacher (or History Transformer) with L_RPE + L_MIM", args,
+               [] { return trainer::run_teacher_training(args.load()); });
 }
 
 }  // namespace chimera::cli

@@ -259,6 +259,19 @@ Config load_config(const std::string& path, const std::vector<std::string>& over
   return config;
 }
 
+Config parse_config(const std::string& yaml_text, const std::string& source) {
+  Config config;
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(source + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
+  }
+  read_document(config, root, source);
+  config.validate();
+  return config;
+}
+
 std::string to_yaml(const Config& config) {
   YAML::Emitter out;
   out << YAML::BeginMap;

@@ -43,6 +43,10 @@ struct Config {
 // value parsed as YAML) in order, validates.
 Config load_config(const std::string& path, const std::vector<std::string>& overrides = {});
 
+// Parses a config from YAML text (e.g. the one stored in a checkpoint); `source`
+// names it in errors. Validates.
+Config parse_config(const std::string& yaml_text, const std::string& source);
+
 // Applies one "a.b.c=value" override to `config` (no validation).
 void apply_override(Config& config, const std::string& override_text);
 

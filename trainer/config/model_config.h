@@ -21,8 +21,8 @@ struct EncoderConfig {
   double layerscale_init = 1.0;
   int64_t patch_proj_dim = 64;  // each patch token 384 -> 64
   int64_t odom_dim = 64;        // odometry MLP 7 -> 64
-  std::string weights = "";     // optional DINOv2 state dict (torch.save) to initialise from
-  bool freeze = false;
+  std::string weights = "";     // optional DINOv2 state dict (torch.save) for every ViT; see models/vit_weights.h
+  bool freeze = false;          // freezes the observation and goal encoders' ViTs
 
   template <class V>
   void visit(V& v) {
@@ -35,8 +35,8 @@ struct EncoderConfig {
     v.field("layerscale_init", layerscale_init, "LayerScale initial gamma");
     v.field("patch_proj_dim", patch_proj_dim, "per-patch projection width of the observation token");
     v.field("odom_dim", odom_dim, "odometry embedding width");
-    v.field("weights", weights, "DINOv2 state dict to load (empty = random init)");
-    v.field("freeze", freeze, "freeze the frame encoder");
+    v.field("weights", weights, "DINOv2 state dict (torch.save of a plain dict) loaded into every ViT (empty = random init)");
+    v.field("freeze", freeze, "freeze every ViT (observation and goal encoders)");
   }
   void validate(const Validator& c) const {
     c.positive("embed_dim", embed_dim);

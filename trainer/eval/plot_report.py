@@ -87,18 +87,18 @@ def fig_query_age(plt, results, idx, out):
         pts = [(edges[i + 1], percent(b, idx)) for i, b in enumerate(bins) if percent(b, idx) is not None]
         if not pts:
             continue
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=f"{label(m)} (M_{qa['memory_step']})", **st)
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=f"{label(m)} ($M_{{{qa['memory_step']}}}$)", **st)
         memory_steps.add(qa["memory_step"])
         plotted += 1
     title = "Accuracy (2m/90°) vs query age, memory at the last step"
     if len(memory_steps) == 1:
         T = memory_steps.pop()
-        title += f" (M_{T})"
+        title += f" ($M_{{{T}}}$)"
         ax.set_xlim(0, T)
         top = ax.secondary_xaxis("top", functions=(lambda x, T=T: T - x, lambda a, T=T: T - a))
-        top.set_xlabel("query age T − t' (steps)")
+        top.set_xlabel("query age $T - t'$ (steps)")
     ax.set_title(title)
-    ax.set_xlabel("query step t' (upper edge of the query bin)")
+    ax.set_xlabel("query step $t'$ (upper edge of the query bin)")
     ax.set_ylabel("accuracy 2m/90° (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
@@ -121,8 +121,8 @@ def fig_encoded_length(plt, results, idx, out):
             continue
         ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label(m), **st)
         plotted += 1
-    ax.set_title("Accuracy (2m/90°) vs encoded sequence length t (memory M_t, queries ≤ t)")
-    ax.set_xlabel("encoded sequence length t (steps)")
+    ax.set_title(r"Accuracy (2m/90°) vs encoded sequence length $t$ (memory $M_t$, queries $\leq t$)")
+    ax.set_xlabel("encoded sequence length $t$ (steps)")
     ax.set_ylabel("accuracy 2m/90° (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
@@ -171,9 +171,9 @@ def fig_matrix(plt, np, results, idx, out):
                         ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=7,
                                 color="white" if grid[i, j] < 50 else "black")
         ax.set_title(label(m), fontsize=11)
-        ax.set_xlabel("query step t' (bin upper edge)")
+        ax.set_xlabel("query step $t'$ (bin upper edge)")
         if k == 0:
-            ax.set_ylabel("memory step t")
+            ax.set_ylabel("memory step $t$")
     cax = fig.add_axes([(w - 90) / w, bottom, 18 / w, top - bottom])
     fig.colorbar(image, cax=cax, label="accuracy 2m/90° (%)")
     fig.suptitle("Accuracy (2m/90°) by memory step and query step", fontsize=13)
@@ -194,7 +194,7 @@ def fig_stability(plt, results, out):
         ax.plot(s["steps"], s["normalized_update_norm"], label=f"{label(m)} ({s['episodes']} episodes)", **st)
         plotted += 1
     ax.set_title(r"Memory stability: normalized memory update norm $\mathcal{N}_t$")
-    ax.set_xlabel("time step t")
+    ax.set_xlabel("time step $t$")
     ax.set_ylabel(r"$\mathcal{N}_t = \Vert M_t - M_{t-1} \Vert_1 \,/\, \eta$")
     ax.grid(alpha=0.3)
     if plotted:

@@ -1,14 +1,15 @@
 #include "trainer/eval/report.h"
 
-#include <spawn.h>
-#include <sys/wait.h>
 #include <fcntl.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
-#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -19,9 +20,34 @@
 extern char** environ;
 
 namespace chimera::trainer {
-namespace fs = std::filesystem;
-
 namespace {
+
+// POSIX file helpers instead of std::filesystem: the LibTorch wheel exports its own
+// std::filesystem symbols (built against another libstdc++), which the dynamic
+// linker may pick (see checkpoints/durable_file.h).
+bool is_file(const std::string& path) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+void make_dirs(const std::string& path) {
+  std::string partial;
+  std::stringstream ss(path);
+  std::string part;
+  if (!path.empty() && path[0] == '/') partial = "/";
+  while (std::getline(ss, part, '/')) {
+    if (part.empty()) continue;
+    partial += part + "/";
+    if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST)
+      throw std::runtime_error(path + ": cannot create directory (" + std::strerror(errno) + ")");
+  }
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) throw std::runtime_error(path + ": not a directory");
+}
+
+std::string join(const std::string& dir, const std::string& name) {
+  return !dir.empty() && dir.back() == '/' ? dir + name : dir + "/" + name;
+}
 
 // Exit code plot_report.py uses when matplotlib cannot be imported.
 constexpr int kMissingMatplotlib = 3;
@@ -48,15 +74,15 @@ std::string utc_now() {
 std::string plot_script_path() {
   const char* env = std::getenv("CHIMERA_PLOT_SCRIPT");
   const std::string path = env && *env ? env : std::string(CHIMERA_SOURCE_DIR) + "/trainer/eval/plot_report.py";
-  if (!fs::is_regular_file(path))
+  if (!is_file(path))
     throw std::runtime_error(path + ": plot script not found (set CHIMERA_PLOT_SCRIPT to trainer/eval/plot_report.py)");
   return path;
 }
 
 void render_figures(const std::string& results_json, const std::string& figures_dir) {
   const std::string script = plot_script_path();
-  fs::create_directories(figures_dir);
-  const std::string log = (fs::path(figures_dir) / "plot_report.log").string();
+  make_dirs(figures_dir);
+  const std::string log = join(figures_dir, "plot_report.log");
 
   // posix_spawnp rather than system(): no shell, so paths need no quoting.
   posix_spawn_file_actions_t actions;
@@ -79,7 +105,7 @@ void render_figures(const std::string& results_json, const std::string& figures_
     if (errno != EINTR) throw std::runtime_error(script + ": waitpid failed: " + std::strerror(errno));
   }
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
-    fs::remove(log);
+    ::unlink(log.c_str());
     return;
   }
   const std::string output = read_tail(log);
@@ -93,14 +119,14 @@ void render_figures(const std::string& results_json, const std::string& figures_
 }
 
 std::string render_report(const EvalResults& results, const std::string& out_dir) {
-  fs::create_directories(out_dir);
+  make_dirs(out_dir);
   EvalResults r = results;
   if (r.chimera_version.empty()) r.chimera_version = CHIMERA_VERSION;
   if (r.created_utc.empty()) r.created_utc = utc_now();
-  const std::string json_path = (fs::path(out_dir) / "results.json").string();
+  const std::string json_path = join(out_dir, "results.json");
   write_results_json(r, json_path);
-  render_figures(json_path, (fs::path(out_dir) / "figures").string());
-  const std::string md_path = (fs::path(out_dir) / "report.md").string();
+  render_figures(json_path, join(out_dir, "figures"));
+  const std::string md_path = join(out_dir, "report.md");
   {
     std::ofstream out(md_path, std::ios::trunc);
     if (!out) throw std::runtime_error(md_path + ": cannot open for writing");

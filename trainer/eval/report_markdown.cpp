@@ -47,20 +47,20 @@ std::string model_label(const ModelResult& m) {
 const std::array<FigureSpec, 5>& figure_specs() {
   static const std::array<FigureSpec, 5> specs = {{
       {"fig1_accuracy_vs_query_age.png",
-       "Mem-RPE accuracy (2m/90°) as a function of the query step, memory fixed at the last step M_T "
-       "(query age = T − step; paper Fig. 7 left)."},
+       "Mem-RPE accuracy (2m/90°) as a function of the query step, memory fixed at the last step `M_T` "
+       "(query age = `T − step`; paper Fig. 7 left)."},
       {"fig2_accuracy_vs_encoded_length.png",
-       "Mem-RPE accuracy (2m/90°) of memory M_t as a function of the encoded sequence length t, queried "
-       "with frames ≤ t (paper Fig. 7 right)."},
+       "Mem-RPE accuracy (2m/90°) of memory `M_t` as a function of the encoded sequence length `t`, queried "
+       "with frames `≤ t` (paper Fig. 7 right)."},
       {"fig3_accuracy_matrix.png",
-       "Accuracy (2m/90°) for memory step t (rows) and query step bin t' (columns): cell (t, t') holds the "
-       "queries of the bin ending at t' answered from M_t; blank cells have no queries (paper Fig. 5)."},
+       "Accuracy (2m/90°) for memory step `t` (rows) and query step bin `t'` (columns): cell `(t, t')` holds "
+       "the queries of the bin ending at `t'` answered from `M_t`; blank cells have no queries (paper Fig. 5)."},
       {"fig4_memory_stability.png",
-       "Memory stability: normalized memory update norm N_t = ||M_t − M_{t−1}||_1 / η, η = mean_t ||M_t||_1, "
-       "averaged over episodes (paper Fig. 8 left)."},
+       "Memory stability: normalized memory update norm `N_t = ‖M_t − M_{t−1}‖₁ / η`, `η = mean_t ‖M_t‖₁` per "
+       "episode, averaged over episodes (paper Fig. 8 left)."},
       {"fig5_token_change_histogram.png",
        "Specialization of memory tokens: histogram of each token's change accumulated over a trajectory, "
-       "normalized by the total change of all tokens (uniform updating puts every token at 1/B; paper Fig. 8 "
+       "normalized by the total change of all tokens (uniform updating puts every token at `1/B`; paper Fig. 8 "
        "right)."},
   }};
   return specs;
@@ -83,20 +83,10 @@ std::vector<const ModelResult*> models_in_table_order(const EvalResults& results
   return order;
 }
 
-std::string report_markdown(const EvalResults& r, const std::string& figures_dir) {
+std::string accuracy_table_markdown(const EvalResults& r) {
   const auto order = models_in_table_order(r);
   const auto& lens = r.settings.seq_lens;
   std::ostringstream md;
-  md << "# Chimera evaluation report\n\n";
-  md << "Mem-RPE accuracies (%) on the **" << cell(r.settings.split) << "** split, " << cell(r.settings.query_kind)
-     << " queries, " << r.settings.episodes << " episodes per sequence length";
-  if (!r.created_utc.empty()) md << "; evaluated " << r.created_utc;
-  if (!r.chimera_version.empty()) md << " with chimera " << r.chimera_version;
-  md << ". A query is correct when its translation error is below d metres and its rotation error below a degrees.\n\n";
-
-  // Table 1: pipe tables have one header row, so the column group (sequence
-  // length) is spelled into each accuracy header: "200: 1m/10°".
-  md << "## Table 1: Mem-RPE accuracy (%)\n\n";
   md << "| Model | Obs hist | Mem size |";
   for (auto len : lens)
     for (const auto* label : kThresholdLabels) md << " " << len << ": " << label << " |";
@@ -114,6 +104,24 @@ std::string report_markdown(const EvalResults& r, const std::string& figures_dir
     }
     md << "\n";
   }
+  return md.str();
+}
+
+std::string report_markdown(const EvalResults& r, const std::string& figures_dir) {
+  const auto order = models_in_table_order(r);
+  const auto& lens = r.settings.seq_lens;
+  std::ostringstream md;
+  md << "# Chimera evaluation report\n\n";
+  md << "Mem-RPE accuracies (%) on the **" << cell(r.settings.split) << "** split, " << cell(r.settings.query_kind)
+     << " queries, " << r.settings.episodes << " episodes per sequence length";
+  if (!r.created_utc.empty()) md << "; evaluated " << r.created_utc;
+  if (!r.chimera_version.empty()) md << " with chimera " << r.chimera_version;
+  md << ". A query is correct when its translation error is below d metres and its rotation error below a degrees.\n\n";
+
+  // Table 1: pipe tables have one header row, so the column group (sequence
+  // length) is spelled into each accuracy header: "200: 1m/10°".
+  md << "## Table 1: Mem-RPE accuracy (%)\n\n";
+  md << accuracy_table_markdown(r);
   md << "\nColumn groups: sequence length ";
   for (size_t i = 0; i < lens.size(); ++i) md << (i ? " | " : "") << lens[i];
   md << ". The teacher (LBHT) attends over the observation history and is not comparable with the recurrent "

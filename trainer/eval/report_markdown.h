@@ -23,6 +23,9 @@ std::string format_memory_size(int64_t values);
 // Models in table order: teacher(s) first, then Kinaema, then Chimera; stable otherwise.
 std::vector<const ModelResult*> models_in_table_order(const EvalResults& results);
 
+// The Table 1 rows alone (a Markdown pipe table), as report.md and `chimera quickstart` print it.
+std::string accuracy_table_markdown(const EvalResults& results);
+
 // figures_dir: path of the figures relative to report.md (e.g. "figures").
 std::string report_markdown(const EvalResults& results, const std::string& figures_dir = "figures");
 

@@ -1,0 +1,134 @@
+#include "trainer/distill_stage.h"
+
+#include <torch/torch.h>
+
+#include "models/losses.h"
+#include "trainer/autocast.h"
+#include "trainer/grad_reducer.h"
+#include "trainer/model_factory.h"
+#include "trainer/run_setup.h"
+#include "trainer/sample_rng.h"
+#include "trainer/segment_plan.h"
+#include "trainer/teacher_targets.h"
+#include "trainer/training_session.h"
+
+namespace chimera::trainer {
+namespace {
+
+// The steps (frame counts) after which the memory is detached: every `bptt`
+// frames (0 = every segment) and always at the end.
+std::vector<int64_t> detach_points(const std::vector<int64_t>& ends, int64_t bptt) {
+  if (bptt <= 0) return ends;
+  std::vector<int64_t> points;
+  for (int64_t t = bptt; t < ends.back(); t += bptt) points.push_back(t);
+  points.push_back(ends.back());
+  return points;
+}
+
+}  // namespace
+
+int run_distillation(const config::Config& config, const StageOptions& options) {
+  const std::filesystem::path run_dir = config.distill.out;
+  const double weight = config.distill.weight;
+  auto dataset = open_split(config, "train");
+  auto student = make_student(config);
+  const torch::Device device = training_device(config.train);
+  student->to(device);
+
+  std::unique_ptr<TeacherTargets> teacher;
+  if (weight > 0) {
+    if (config.distill.teacher != "live") {
+      throw std::invalid_argument("distill.teacher=cache: the teacher-target cache has not landed yet; "
+                                  "use distill.teacher=live");
+    }
+    teacher = std::make_unique<LiveTeacherTargets>(config.distill.teacher_checkpoint, device, config.train.bf16);
+  }
+
+  SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps};
+  TrainingSession session(config, setup, *student, "student");
+  prepare_run_dir(config, run_dir, options.print_config);
+
+  data::SamplerState start;
+  if (auto checkpoint = session.resume()) {
+    start = data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at("sampler"));
+  }
+  const SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
+                         config.cache.stride);
+  data::BatchOptions batch_options;
+  batch_options.min_len = config.distill.min_len;
+  batch_options.max_len = config.distill.max_len;
+  for (int64_t length : plan.segment_lengths()) batch_options.lengths.push_back(length * plan.segments());
+  batch_options.segments = config.distill.segments;
+  batch_options.observed_queries = config.distill.queries > 0 ? config.distill.queries / 2 : -1;
+  batch_options.alt_queries = config.distill.queries > 0 ? config.distill.queries - config.distill.queries / 2 : -1;
+  batch_options.random_window = false;  // prefixes from the episode start, as the teacher (and its cache) sees them
+  data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
+                                                    session.world_size()),
+                           batch_options, loader_options(config), start);
+
+  const auto outcome = session.run(
+      [&](int64_t) {
+        const data::Batch batch = loader.next();
+        std::vector<int64_t> ends;
+        for (const auto& q : batch.queries) ends.push_back(q.step + 1);
+        const torch::Tensor targets = teacher ? teacher->targets(batch, ends, device) : torch::Tensor();
+        const auto images = batch.rgb.to(device, /*non_blocking=*/true);
+        const auto odometry = batch.odometry.to(device, true);
+        const int64_t batch_size = images.size(0);
+
+        torch::Tensor rpe_sum = torch::zeros({}, torch::kFloat32), dist_sum = torch::zeros({}, torch::kFloat32);
+        torch::Tensor memory = student->init_memory(batch_size);
+        torch::Tensor pending;  // loss of the piece of rollout since the last detach
+        size_t next_end = 0;
+        int64_t piece_start = 0;
+        const auto points = detach_points(ends, config.distill.bptt);
+        for (size_t p = 0; p < points.size(); ++p) {
+          const int64_t piece_end = points[p];
+          AutocastGuard autocast(device, config.train.bf16);
+          const auto obs = student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
+                                                  odometry.narrow(1, piece_start, piece_end - piece_start));
+          for (int64_t t = piece_start; t < piece_end; ++t) {
+            memory = student->update(memory, obs.select(1, t - piece_start));
+            if (next_end < ends.size() && t + 1 == ends[next_end]) {
+              const data::QuerySet& q = batch.queries[next_end];
+              const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
+              const auto pose = student->decode(memory, q.images.to(device, true)).to(torch::kFloat32);
+              const auto rpe = global_mean_scale(q.valid, session.communicator()) *
+                               models::rpe_loss(pose, target, q.valid.to(device, true));
+              auto loss = rpe;
+              rpe_sum = rpe_sum + rpe.detach().cpu();
+              if (teacher) {
+                const auto dist = models::distillation_loss(memory.to(torch::kFloat32), targets[next_end]);
+                loss = loss + weight * dist;
+                dist_sum = dist_sum + dist.detach().cpu();
+              }
+              pending = pending.defined() ? pending + loss : loss;
+              ++next_end;
+            }
+          }
+          const bool last = p + 1 == points.size();
+          if (pending.defined()) {
+            // Only the last backward of the step all-reduces (the others accumulate).
+            std::optional<GradReducer::NoSyncGuard> no_sync;
+            if (!last) no_sync.emplace(session.reducer());
+            pending.backward();
+            pending = torch::Tensor();
+          }
+          memory = memory.detach();
+          piece_start = piece_end;
+        }
+
+        StepOutput out;
+        out.loss = (rpe_sum + weight * dist_sum).detach();
+        out.components = {{"rpe", rpe_sum}};
+        if (teacher) out.components["dist"] = dist_sum;
+        out.sequences = batch_size;
+        out.frames = batch_size * batch.length;
+        out.data_wait_s = loader.last_data_wait_seconds();
+        return out;
+      },
+      [&](checkpoints::SaveRequest& request) { request.rank_blobs["sampler"] = loader.state().to_string(); });
+  return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
+}
+
+}  // namespace chimera::trainer

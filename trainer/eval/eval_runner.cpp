@@ -1,0 +1,277 @@
+#include "trainer/eval/eval_runner.h"
+
+#include <torch/torch.h>
+
+#include <iostream>
+
+#include "checkpoints/checkpoint.h"
+#include "checkpoints/checkpoint_store.h"
+#include "checkpoints/sha256.h"
+#include "data/episode_dataset.h"
+#include "data/image_norm.h"
+#include "launch/rank_zero.h"
+#include "launch/world.h"
+#include "models/pose.h"
+#include "trainer/eval/memory_stability.h"
+#include "trainer/eval/predictions_h5.h"
+#include "trainer/eval/report.h"
+#include "trainer/grad_reducer.h"
+#include "trainer/model_factory.h"
+#include "trainer/run_setup.h"
+#include "trainer/teacher_targets.h"
+
+namespace chimera::trainer {
+namespace {
+
+constexpr int64_t kGridPoints = 8;          // memory steps per sequence for curves and matrix rows
+constexpr int64_t kMaxObservedQueries = 64;  // eval.queries=observed subsamples to this many
+
+// One loaded checkpoint, ready to produce memories and decode queries.
+struct LoadedModel {
+  ModelResult result;  // name, kind, path, sha, memory size
+  models::TeacherModel teacher{nullptr};
+  models::StudentModel student{nullptr};
+};
+
+LoadedModel load_model(const std::string& path, const torch::Device& device) {
+  const auto dir = checkpoints::CheckpointStore::resolve(path);
+  const auto checkpoint = checkpoints::Checkpoint::open(dir);
+  const auto stored = config::parse_config(checkpoint.config(), dir.string() + "/manifest.yaml config");
+  LoadedModel model;
+  model.result.checkpoint_path = dir.string();
+  model.result.checkpoint_sha256 = checkpoints::Sha256::of_file(dir / "manifest.yaml");
+  const auto names = checkpoint.module_names();
+  if (std::find(names.begin(), names.end(), "teacher") != names.end()) {
+    if (!stored.model.teacher.bottleneck) {
+      throw std::invalid_argument(dir.string() + ": History Transformer checkpoints are not evaluated yet");
+    }
+    model.teacher = make_teacher(stored, false);
+    checkpoint.load_module("teacher", *model.teacher);
+    model.teacher->to(device);
+    model.teacher->eval();
+    model.result.kind = ModelKind::kTeacher;
+    model.result.name = "LBHT (teacher)";
+    model.result.memory_values = stored.model.teacher.tokens * stored.model.teacher.dim;
+  } else if (std::find(names.begin(), names.end(), "student") != names.end()) {
+    model.student = make_student(stored, false);
+    checkpoint.load_module("student", *model.student);
+    model.student->to(device);
+    model.student->eval();
+    const bool distilled = stored.distill.weight > 0;
+    model.result.kind = distilled ? ModelKind::kChimera : ModelKind::kKinaema;
+    model.result.name = distilled ? "Chimera (ours)" : "Kinaema";
+    model.result.memory_values = stored.model.student.slots * stored.model.student.dim;
+  } else {
+    throw std::invalid_argument(dir.string() + ": holds neither a teacher nor a student");
+  }
+  return model;
+}
+
+std::vector<int64_t> memory_grid(int64_t length) {
+  std::vector<int64_t> grid;
+  for (int64_t i = 1; i <= kGridPoints; ++i) {
+    const int64_t step = std::max<int64_t>(1, length * i / kGridPoints);
+    if (grid.empty() || step > grid.back()) grid.push_back(step);
+  }
+  return grid;
+}
+
+std::vector<int64_t> query_edges(int64_t length) {
+  std::vector<int64_t> edges = {0};
+  for (int64_t step : memory_grid(length)) edges.push_back(step);
+  return edges;
+}
+
+// The memories of one episode at the grid steps: (G, S, E); the student also
+// gives its whole trajectory M_0..M_T for the stability analysis.
+struct EpisodeMemories {
+  torch::Tensor at_grid;     // (G, S, E)
+  torch::Tensor trajectory;  // (T + 1, S, E) student only
+};
+
+EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, const torch::Tensor& odometry,
+                            const std::vector<int64_t>& grid) {
+  EpisodeMemories out;
+  if (model.teacher) {
+    const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
+    out.at_grid = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
+    return out;
+  }
+  const int64_t length = images.size(1);
+  const auto obs = model.student->encode_frames(images, odometry);  // (1, T, D)
+  std::vector<torch::Tensor> trajectory = {model.student->init_memory(1)};
+  for (int64_t t = 0; t < length; ++t) trajectory.push_back(model.student->update(trajectory.back(), obs.select(1, t)));
+  out.trajectory = torch::cat(trajectory);  // (T + 1, S, E)
+  out.at_grid = out.trajectory.index_select(0, torch::tensor(grid, torch::kInt64).to(out.trajectory.device()));
+  return out;
+}
+
+// Decodes `goals` (Q, 3, H, W) from one memory (S, E) -> (Q, 12).
+torch::Tensor decode(LoadedModel& model, const torch::Tensor& memory, const torch::Tensor& goals) {
+  if (model.teacher) {
+    models::MemoryTokens tokens;
+    tokens.tokens = memory.unsqueeze(0);
+    return model.teacher->decode(tokens, goals.unsqueeze(0)).squeeze(0);
+  }
+  return model.student->decode(memory.unsqueeze(0), goals.unsqueeze(0)).squeeze(0);
+}
+
+// Every AccuracyCounter of a result, in a fixed order (for summing over ranks).
+std::vector<AccuracyCounter*> counters_of(ModelResult& result) {
+  std::vector<AccuracyCounter*> all;
+  for (auto& entry : result.table) all.push_back(&entry.accuracy);
+  for (auto& bin : result.query_age.by_query_step.bins) all.push_back(&bin);
+  for (auto& counter : result.encoded_length.accuracy) all.push_back(&counter);
+  for (auto& cell : result.matrix.cells) all.push_back(&cell);
+  return all;
+}
+
+void sum_over_ranks(ModelResult& result, launch::Communicator& comm) {
+  if (comm.size() == 1) return;
+  auto counters = counters_of(result);
+  auto packed = torch::zeros({static_cast<int64_t>(counters.size()), 4}, torch::kInt64);
+  auto access = packed.accessor<int64_t, 2>();
+  for (size_t i = 0; i < counters.size(); ++i) {
+    for (int k = 0; k < 3; ++k) access[i][k] = counters[i]->within[k];
+    access[i][3] = counters[i]->total;
+  }
+  comm.all_reduce(packed, launch::ReduceOp::kSum, "eval-counts");
+  for (size_t i = 0; i < counters.size(); ++i) {
+    for (int k = 0; k < 3; ++k) counters[i]->within[k] = access[i][k];
+    counters[i]->total = access[i][3];
+  }
+}
+
+}  // namespace
+
+EvalResults run_evaluation(const config::Config& config) {
+  auto& world = launch::World::init({config.train.device != "cpu"});
+  const torch::Device device = config.train.device == "cpu" ? torch::Device(torch::kCPU) : world.device();
+  auto comm = world.new_communicator(communicator_options(config.distributed), torch::Device(torch::kCPU));
+  if (config.eval.checkpoints.empty()) {
+    throw std::invalid_argument("eval.checkpoints is empty: name the checkpoints to evaluate, "
+                                "e.g. eval.checkpoints=[runs/teacher,runs/student]");
+  }
+  auto dataset = open_split(config, config.eval.split);
+  const bool observed = config.eval.queries == "observed";
+
+  EvalResults results;
+  results.settings.split = config.eval.split;
+  results.settings.data_path = dataset->files().empty() ? "" : dataset->files().front();
+  results.settings.seq_lens = config.eval.seq_lens;
+  results.settings.query_kind = observed ? "observed" : "alternative";
+  results.settings.world_size = comm->size();
+  results.settings.seed = static_cast<uint64_t>(config.train.seed);
+  results.settings.resolved_config = config::to_yaml(config);
+
+  std::unique_ptr<PredictionsWriter> predictions;
+  torch::NoGradGuard no_grad;
+  const int64_t longest = *std::max_element(config.eval.seq_lens.begin(), config.eval.seq_lens.end());
+  std::vector<LoadedModel> loaded;
+  std::vector<std::string> names;
+  for (const std::string& path : config.eval.checkpoints) {
+    loaded.push_back(load_model(path, device));
+    names.push_back(loaded.back().result.name);
+  }
+  if (config.eval.save_predictions) {
+    // One file per rank (rank 0: predictions.h5), so ranks never share an HDF5 handle.
+    const std::string name =
+        comm->rank() == 0 ? "predictions.h5" : "predictions-rank" + std::to_string(comm->rank()) + ".h5";
+    std::filesystem::create_directories(config.eval.out);
+    predictions = std::make_unique<PredictionsWriter>((std::filesystem::path(config.eval.out) / name).string(), names);
+  }
+  for (size_t model_index = 0; model_index < loaded.size(); ++model_index) {
+    LoadedModel& model = loaded[model_index];
+    ModelResult& result = model.result;
+    result.query_age.memory_step = longest;
+    result.query_age.by_query_step = BinnedAccuracy::with_edges(query_edges(longest));
+    result.encoded_length.steps = memory_grid(longest);
+    result.encoded_length.accuracy.resize(result.encoded_length.steps.size());
+    result.matrix = AccuracyMatrix::with_steps(memory_grid(longest), query_edges(longest));
+    MemoryStabilityAccumulator stability;
+    int64_t evaluated = 0;
+
+    for (int64_t length : config.eval.seq_lens) {
+      SeqLenAccuracy entry;
+      entry.seq_len = length;
+      const auto grid = memory_grid(length);
+      const bool is_longest = length == longest;
+      int64_t counted = 0;
+      for (int64_t episode = 0; episode < dataset->num_episodes(); ++episode) {
+        if (dataset->episode_length(episode) < length) continue;
+        if (config.eval.episodes > 0 && counted >= config.eval.episodes) break;
+        ++counted;
+        if (counted % comm->size() != static_cast<int64_t>(comm->rank())) continue;  // this rank's share
+        int64_t local = 0;
+        auto& file = dataset->file_of(episode, local);
+        const auto images = data::normalize_images(file.read_rgb(local, 0, length)).unsqueeze(0).to(device);
+        const auto odometry = file.read_odometry(local).narrow(0, 0, length).unsqueeze(0).to(device);
+        const auto poses = file.read_poses(local).narrow(0, 0, length).to(torch::kFloat64);
+        EpisodeMemories memories = memories_of(model, images, odometry, grid);
+        if (memories.trajectory.defined()) stability.add_episode(memories.trajectory, 0, is_longest);
+
+        // Candidate queries and the step at which each became answerable (1-based).
+        torch::Tensor query_images, query_poses, query_steps;
+        if (observed) {
+          query_steps = torch::arange(1, length + 1, torch::kInt64);
+          query_poses = poses;
+        } else {
+          query_steps = file.read_alt_first_seen(local).to(torch::kInt64) + 1;
+          query_poses = file.read_alt_poses(local).to(torch::kFloat64);
+        }
+        for (size_t g = 0; g < grid.size(); ++g) {
+          const int64_t m = grid[g];
+          auto eligible = torch::nonzero(query_steps.le(m)).flatten();
+          if (observed && eligible.numel() > kMaxObservedQueries) {
+            eligible = eligible.index_select(0, torch::linspace(0, eligible.numel() - 1, kMaxObservedQueries)
+                                                    .round().to(torch::kInt64));
+          }
+          if (eligible.numel() == 0) continue;
+          std::vector<int64_t> indices(eligible.data_ptr<int64_t>(), eligible.data_ptr<int64_t>() + eligible.numel());
+          const auto rgb = observed ? file.read_rgb_at(local, indices) : file.read_alt_rgb_at(local, indices);
+          const auto goals = data::normalize_images(rgb).to(device);
+          const auto truth = models::relative_pose(poses[m - 1].unsqueeze(0), query_poses.index_select(0, eligible));
+          const auto pred = decode(model, memories.at_grid[static_cast<int64_t>(g)], goals).to(torch::kFloat64).cpu();
+          const PoseErrors errors = pose_errors(pred, truth.translation, truth.rotation);
+          const auto steps = query_steps.index_select(0, eligible);
+          if (m == length) entry.accuracy.add(errors);
+          if (is_longest) {
+            if (m == length) result.query_age.by_query_step.add(steps, errors);
+            result.encoded_length.accuracy[g].add(errors);
+            result.matrix.add(static_cast<int64_t>(g), steps, errors);
+          }
+          if (predictions) {
+            PredictionBatch batch{torch::full({eligible.numel()}, episode, torch::kInt64),
+                                  torch::full({eligible.numel()}, m, torch::kInt64), steps, pred,
+                                  truth.translation, truth.rotation, errors};
+            predictions->append(static_cast<int>(model_index), batch);
+          }
+        }
+      }
+      if (counted == 0) {
+        throw std::runtime_error("eval: no episode of " + config.eval.split + " has " + std::to_string(length) +
+                                 " steps (make the split with data.episode_length >= " + std::to_string(length) +
+                                 ")");
+      }
+      evaluated = std::max(evaluated, counted);
+      result.table.push_back(entry);
+    }
+    sum_over_ranks(result, *comm);
+    if (comm->rank() == 0) result.stability = stability.result();
+    results.settings.episodes = evaluated;
+    results.models.push_back(result);
+  }
+  if (predictions) predictions->close();
+  return results;
+}
+
+int run_eval_command(const config::Config& config) {
+  const EvalResults results = run_evaluation(config);
+  launch::rank_zero_only([&] {
+    const std::string report = render_report(results, config.eval.out);
+    std::cout << "eval: wrote " << report << "\n";
+  });
+  return 0;
+}
+
+}  // namespace chimera::trainer

@@ -1,0 +1,40 @@
+#include "trainer/sample_rng.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "data/rng.h"
+#include "launch/communicator.h"
+
+namespace chimera::trainer {
+
+torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_t queries, int64_t patches,
+                                    double ratio, uint64_t seed, int64_t step) {
+  const int64_t masked =
+      std::clamp<int64_t>(static_cast<int64_t>(std::llround(ratio * static_cast<double>(patches))), 1, patches - 1);
+  std::vector<torch::Tensor> masks;
+  for (int64_t episode : episodes) {
+    auto generator = at::make_generator<at::CPUGeneratorImpl>(
+        data::mix_seed(seed, static_cast<uint64_t>(step), static_cast<uint64_t>(episode), 0x6d696dULL));
+    const auto noise = torch::rand({queries, patches}, generator);
+    // The `masked` lowest-noise patches: the rank of each patch's noise in its row.
+    masks.push_back(noise.argsort(/*dim=*/1, /*descending=*/false).argsort(1, false) < masked);
+  }
+  return torch::stack(masks);
+}
+
+double global_mean_scale(const torch::Tensor& valid, launch::Communicator& comm) {
+  const double local = valid.sum().item<double>();
+  auto total = torch::tensor({local}, torch::kFloat64);
+  if (comm.size() > 1) {
+    total = total.to(comm.device_type() == torch::kCUDA ? valid.device() : torch::Device(torch::kCPU));
+    comm.all_reduce(total, launch::ReduceOp::kSum, "valid-queries");
+  }
+  const double global = total.cpu().item<double>();
+  return global > 0 ? local * comm.size() / global : 0.0;
+}
+
+}  // namespace chimera::trainer

@@ -1,0 +1,27 @@
+#pragma once
+// Randomness a training step needs per sample (MIM masks), drawn from
+// (seed, step, episode) instead of the global generator, so a global batch
+// split over ranks is computed exactly as on one rank.
+#include <torch/types.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace chimera::launch {
+class Communicator;
+}
+
+namespace chimera::trainer {
+
+// (B, Q, P) bool, true = masked: round(ratio * P) patches per query (at least
+// 1, at most P - 1), sample b's masks from a generator seeded by
+// (seed, step, episodes[b]).
+torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_t queries, int64_t patches,
+                                    double ratio, uint64_t seed, int64_t step);
+
+// The factor that turns this rank's mean over its `valid` queries into its share
+// of the global mean over every rank's valid queries (the reducer then averages
+// over ranks): local_valid * world / global_valid. One all-reduce of a count.
+double global_mean_scale(const torch::Tensor& valid, launch::Communicator& comm);
+
+}  // namespace chimera::trainer

@@ -1,0 +1,78 @@
+#include "trainer/teacher_stage.h"
+
+#include <torch/torch.h>
+
+#include "models/losses.h"
+#include "trainer/autocast.h"
+#include "trainer/model_factory.h"
+#include "trainer/run_setup.h"
+#include "trainer/sample_rng.h"
+#include "trainer/training_session.h"
+
+namespace chimera::trainer {
+
+int run_teacher_training(const config::Config& config, const StageOptions& options) {
+  const std::filesystem::path run_dir = config.train.out;
+  auto dataset = open_split(config, "train");
+  auto teacher = make_teacher(config);
+  SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps};
+  teacher->to(training_device(config.train));  // before the session's reducer hooks it
+  TrainingSession session(config, setup, *teacher, "teacher");
+  prepare_run_dir(config, run_dir, options.print_config);
+
+  data::SamplerState start;
+  if (auto checkpoint = session.resume()) {
+    start = data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at("sampler"));
+  }
+  data::BatchOptions batch_options;
+  batch_options.min_len = config.train.min_len;
+  batch_options.max_len = config.train.max_len;
+  batch_options.segments = 1;  // queries at the end of the prefix
+  batch_options.observed_queries = config.train.queries / 2;
+  batch_options.alt_queries = config.train.queries - config.train.queries / 2;
+  data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
+                                                    session.world_size()),
+                           batch_options, loader_options(config), start);
+
+  const torch::Device device = session.device();
+  const int64_t patch = config.model.encoder.patch_size;
+  const auto outcome = session.run(
+      [&](int64_t step) {
+        const data::Batch batch = loader.next();
+        const data::QuerySet& q = batch.queries.back();
+        const auto images = batch.rgb.to(device, /*non_blocking=*/true);
+        const auto odometry = batch.odometry.to(device, true);
+        const auto goals = q.images.to(device, true);
+        const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
+        const auto valid = q.valid.to(device, true);
+        const int64_t patches = (goals.size(3) / patch) * (goals.size(4) / patch);
+        const auto mask = per_sample_patch_mask(batch.episodes, goals.size(1), patches,
+                                                config.model.decoder.mim_mask_ratio, config.train.seed, step)
+                              .to(device, true);
+        // Each rank's share of the global mean over valid queries (ranks may have different counts).
+        const double rpe_scale = global_mean_scale(q.valid, session.communicator());
+
+        torch::Tensor rpe, mim;
+        {
+          AutocastGuard autocast(device, config.train.bf16);
+          const auto obs = teacher->encode_frames(images, odometry);  // (B, T, D)
+          const auto memory = teacher->memory(obs);
+          rpe = rpe_scale * models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
+          mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
+        }
+        const auto loss = config.train.rpe_weight * rpe + config.train.mim_weight * mim;
+        loss.backward();
+
+        StepOutput out;
+        out.loss = loss.detach();
+        out.components = {{"rpe", rpe.detach()}, {"mim", mim.detach()}};
+        out.sequences = batch.rgb.size(0);
+        out.frames = batch.rgb.size(0) * batch.length;
+        out.data_wait_s = loader.last_data_wait_seconds();
+        return out;
+      },
+      [&](checkpoints::SaveRequest& request) { request.rank_blobs["sampler"] = loader.state().to_string(); });
+  return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
+}
+
+}  // namespace chimera::trainer

@@ -1,0 +1,53 @@
+#pragma once
+// Where the distiller gets the teacher's bottleneck targets B̃_{e_n} for the
+// segment ends of a batch: a frozen teacher run live (this file) or the
+// teacher-serving cache built by `chimera build-cache`.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/types.h>
+
+#include "data/batch.h"
+#include "models/teacher_model.h"
+#include "trainer/config/config.h"
+
+namespace chimera::trainer {
+
+class TeacherTargets {
+ public:
+  virtual ~TeacherTargets() = default;
+  // ends: segment ends as frame counts e_1 < ... < e_N (1-based, e_N <= T).
+  // -> (N, B, S, E) float32 on `device`, no grad.
+  virtual torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
+                                const torch::Device& device) = 0;
+};
+
+// Runs a frozen teacher (eval mode, no grad) on every prefix o_1..o_{e_n} of the batch.
+// Frames are encoded once; the N prefixes go through the transformer as one batch
+// with key-padding masks.
+class LiveTeacherTargets : public TeacherTargets {
+ public:
+  // Loads the teacher from `checkpoint` (a checkpoint folder or a run folder, whose
+  // latest valid checkpoint is used); its architecture comes from the config stored
+  // in that checkpoint.
+  LiveTeacherTargets(const std::string& checkpoint, const torch::Device& device, bool bf16);
+
+  torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
+                        const torch::Device& device) override;
+
+  models::TeacherModel& teacher() { return teacher_; }
+  const std::string& checkpoint_dir() const { return checkpoint_dir_; }
+
+ private:
+  models::TeacherModel teacher_{nullptr};
+  std::string checkpoint_dir_;
+  bool bf16_;
+};
+
+// The targets of `teacher` for prefixes of already-encoded frames:
+// obs (B, T, D), ends (N) -> (N, B, S, E).
+torch::Tensor bottleneck_at_ends(models::TeacherModel& teacher, const torch::Tensor& obs,
+                                 const std::vector<int64_t>& ends);
+
+}  // namespace chimera::trainer
