@@ -1,0 +1,146 @@
+"""Training stages end to end on configs/tiny.yaml, with the real binary and a
+real `mpirun`: the same global batch on 1, 2 and 3 ranks gives the same
+parameters; a run stopped by SIGTERM (or killed with -9) and resumed ends
+exactly where the uninterrupted run ends; the Kinaema baseline is distillation
+with lambda = 0; losses go down."""
+import os
+import re
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+
+from conftest import CHIMERA_BIN, SOURCE_DIR, run_chimera
+
+TINY = SOURCE_DIR / "configs" / "tiny.yaml"
+MPIRUN = shutil.which("mpirun")
+MPI_FLAGS = ["--oversubscribe", "--allow-run-as-root", "--mca", "btl", "self,vader,tcp",
+             "--mca", "btl_vader_single_copy_mechanism", "none"]
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    """A directory with the tiny train split simulated into it."""
+    root = tmp_path_factory.mktemp("training")
+    result = run_chimera("simulate", "--config", TINY, "data.split=train", cwd=root)
+    assert result.returncode == 0, result.stderr
+    return root
+
+
+def chimera_cmd(*args, ranks=1):
+    command = [CHIMERA_BIN, *map(str, args)]
+    return [MPIRUN, *MPI_FLAGS, "-np", str(ranks), *command] if ranks > 1 else command
+
+
+def train(work, stage, *overrides, ranks=1):
+    result = subprocess.run(chimera_cmd(stage, "--config", TINY, *overrides, ranks=ranks), cwd=work,
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    return result
+
+
+def max_abs_diff(work, a, b):
+    result = run_chimera("checkpoint", "diff", a, b, cwd=work)
+    assert result.returncode == 0, result.stderr
+    return float(re.search(r"max_abs_diff: (\S+)", result.stdout).group(1))
+
+
+@pytest.fixture(scope="module")
+def teacher(work):
+    train(work, "train-teacher", "train.steps=4", "train.out=runs/teacher")
+    return "runs/teacher"
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+@pytest.mark.parametrize("ranks, batch", [(2, 4), (3, 6)])
+def test_teacher_on_n_ranks_equals_one_rank(work, ranks, batch):
+    common = ["train.steps=3", "train.bf16=false", f"train.batch_size={batch}"]
+    train(work, "train-teacher", *common, f"train.out=runs/t1-{ranks}")
+    train(work, "train-teacher", *common, f"train.out=runs/tn-{ranks}", ranks=ranks)
+    assert max_abs_diff(work, f"runs/t1-{ranks}", f"runs/tn-{ranks}") <= 1e-5
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_distillation_on_two_ranks_equals_one_rank(work, teacher):
+    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}"]
+    train(work, "distill", *common, "distill.out=runs/d1")
+    train(work, "distill", *common, "distill.out=runs/d2", ranks=2)
+    assert max_abs_diff(work, "runs/d1", "runs/d2") <= 1e-5
+
+
+def test_baseline_is_distillation_with_lambda_zero(work, teacher):
+    train(work, "distill", "train.steps=3", "distill.weight=0", f"distill.teacher_checkpoint={teacher}",
+          "distill.out=runs/lambda0")
+    train(work, "distill", "--baseline", "train.steps=3", "distill.out=runs/baseline")
+    assert max_abs_diff(work, "runs/lambda0", "runs/baseline") == 0.0
+    # ...and distillation with lambda > 0 does change the student.
+    train(work, "distill", "train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}",
+          "distill.out=runs/lambda1")
+    assert max_abs_diff(work, "runs/lambda1", "runs/baseline") > 0.0
+
+
+def test_distillation_refuses_a_missing_teacher(work):
+    result = run_chimera("distill", "--config", TINY, "distill.teacher=live", "distill.teacher_checkpoint=runs/none",
+                         cwd=work)
+    assert result.returncode == 2
+    assert "runs/none" in result.stderr
+
+
+def logged_losses(stdout):
+    return [float(x) for x in re.findall(r"step \d+/\d+ loss (\S+)", stdout)]
+
+
+def test_teacher_and_student_losses_go_down(work, teacher):
+    # Same batches again and again (one episode, fixed seed): the loss must fall.
+    result = train(work, "train-teacher", "train.steps=60", "train.batch_size=2", "data.episodes=2",
+                   "train.min_len=8", "train.max_len=8", "train.out=runs/overfit-teacher", "optim.warmup_epochs=0")
+    losses = logged_losses(result.stdout)
+    assert sum(losses[-5:]) / 5 < 0.7 * sum(losses[:5]) / 5, losses
+    result = train(work, "distill", "--baseline", "train.steps=60", "train.batch_size=2", "distill.min_len=8",
+                   "distill.max_len=8", "distill.out=runs/overfit-student")
+    losses = logged_losses(result.stdout)
+    assert sum(losses[-5:]) / 5 < 0.7 * sum(losses[:5]) / 5, losses
+
+
+def wait_for_line(process, pattern, timeout=120):
+    """Reads the process's stdout until a line matches; returns all lines read."""
+    lines, deadline = [], time.time() + timeout
+    while time.time() < deadline:
+        line = process.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if re.search(pattern, line):
+            return lines
+    raise AssertionError("never saw " + pattern + " in:\n" + "".join(lines))
+
+
+@pytest.mark.parametrize("how, ranks", [("sigterm", 1), ("kill9", 1), ("sigterm", 2)])
+def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
+    if ranks > 1 and MPIRUN is None:
+        pytest.skip("mpirun not installed")
+    common = ["train.steps=40", "checkpoint.every_steps=4", "checkpoint.keep=2", "train.bf16=false"]
+    full, cut = f"runs/full-{how}-{ranks}", f"runs/cut-{how}-{ranks}"
+    train(work, "train-teacher", *common, f"train.out={full}", ranks=ranks)
+
+    process = subprocess.Popen(chimera_cmd("train-teacher", "--config", TINY, *common, f"train.out={cut}",
+                                           "train.log_every=1", ranks=ranks),
+                               cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for_line(process, r"step (9|1\d)/40")  # past at least two checkpoints
+        process.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGKILL)
+        rest, _ = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    if how == "sigterm":
+        assert process.returncode == 75, rest  # checkpointed: the requeue code
+        assert "stopped with a checkpoint" in rest
+    else:
+        assert process.returncode == -signal.SIGKILL
+    resumed = train(work, "train-teacher", *common, f"train.out={cut}", "checkpoint.resume=auto", ranks=ranks)
+    assert "resumed from" in resumed.stdout
+    diff = max_abs_diff(work, full, cut)
+    assert diff == 0.0 if ranks == 1 else diff <= 1e-6
