@@ -31,6 +31,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   const std::filesystem::path run_dir = config.distill.out;
   const double weight = config.distill.weight;
   auto dataset = open_split(config, "train");
+  torch::manual_seed(static_cast<uint64_t>(config.train.seed));  // same initial weights on every run
   auto student = make_student(config);
   const torch::Device device = training_device(config.train);
   student->to(device);

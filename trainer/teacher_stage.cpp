@@ -14,6 +14,7 @@ namespace chimera::trainer {
 int run_teacher_training(const config::Config& config, const StageOptions& options) {
   const std::filesystem::path run_dir = config.train.out;
   auto dataset = open_split(config, "train");
+  torch::manual_seed(static_cast<uint64_t>(config.train.seed));  // same initial weights on every run
   auto teacher = make_teacher(config);
   SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps};
   teacher->to(training_device(config.train));  // before the session's reducer hooks it

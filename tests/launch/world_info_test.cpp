@@ -54,11 +54,11 @@ TEST(WorldInfo, RejectsMalformedValuesNamingTheVariable) {
   try {
     discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "two"}, {"OMPI_COMM_WORLD_RANK", "0"}}));
     FAIL() << "no exception";
-  } catch (const std::runtime_error& e) {
+  } catch (const LaunchError& e) {
     EXPECT_NE(std::string(e.what()).find("OMPI_COMM_WORLD_SIZE"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(discover_world(map_env({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "4"}})), std::runtime_error);
-  EXPECT_THROW(discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "2"}})), std::runtime_error);  // no rank
+  EXPECT_THROW(discover_world(map_env({{"SLURM_NTASKS", "4"}, {"SLURM_PROCID", "4"}})), LaunchError);
+  EXPECT_THROW(discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "2"}})), LaunchError);  // no rank
 }
 
 TEST(WorldInfo, RefusesSlurmSingletons) {
@@ -67,7 +67,7 @@ TEST(WorldInfo, RefusesSlurmSingletons) {
   try {
     check_world_consistency(info, /*mpi_rank=*/0, /*mpi_world_size=*/1);
     FAIL() << "singletons accepted";
-  } catch (const std::runtime_error& e) {
+  } catch (const LaunchError& e) {
     const std::string what = e.what();
     EXPECT_NE(what.find("SLURM_NTASKS=4"), std::string::npos) << what;
     EXPECT_NE(what.find("singleton"), std::string::npos) << what;
@@ -94,7 +94,7 @@ TEST(WorldInfo, ChecksTheWorldSizeTheJobWasSizedFor) {
 
 TEST(WorldInfo, RefusesAnMpirunOfAnotherMpi) {
   auto info = discover_world(map_env({{"OMPI_COMM_WORLD_SIZE", "2"}, {"OMPI_COMM_WORLD_RANK", "1"}}));
-  EXPECT_THROW(check_world_consistency(info, 0, 1), std::runtime_error);
+  EXPECT_THROW(check_world_consistency(info, 0, 1), LaunchError);
   EXPECT_NO_THROW(check_world_consistency(info, 1, 2));
 }
 

@@ -100,7 +100,9 @@ TEST_F(HistoryTransformerTest, CausalFlagDoesTheOpposite) {
     // Frames 0 and 1 do not see frame 2; frames 2.. do.
     EXPECT_TRUE(torch::allclose(a.frames.narrow(1, 0, 2), b.frames.narrow(1, 0, 2), 1e-5, 1e-6)) << bottleneck;
     EXPECT_FALSE(torch::allclose(a.frames.narrow(1, 3, 1), b.frames.narrow(1, 3, 1), 1e-4, 1e-4)) << bottleneck;
-    if (bottleneck) EXPECT_FALSE(torch::allclose(a.bottleneck, b.bottleneck, 1e-4, 1e-4));  // B̃ sees all frames
+    if (bottleneck) {
+      EXPECT_FALSE(torch::allclose(a.bottleneck, b.bottleneck, 1e-4, 1e-4));  // B̃ sees all frames
+    }
   }
 }
 

@@ -41,6 +41,15 @@ def train(work, stage, *overrides, ranks=1):
     return result
 
 
+# AdamW with the paper's eps = 1e-15 turns float-rounding noise into full-size
+# steps for parameters whose true gradient is zero (the key part of every qkv
+# bias: softmax ignores it), so runs that sum gradients in a different order
+# drift apart there by ~lr per step while every other weight agrees to 1e-8.
+# Equivalence tests across world sizes use eps = 1e-6, which keeps those
+# updates at rounding level.
+EQUIVALENCE = ["optim.eps=1e-6", "train.bf16=false"]
+
+
 def max_abs_diff(work, a, b):
     result = run_chimera("checkpoint", "diff", a, b, cwd=work)
     assert result.returncode == 0, result.stderr
@@ -56,7 +65,7 @@ def teacher(work):
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
 @pytest.mark.parametrize("ranks, batch", [(2, 4), (3, 6)])
 def test_teacher_on_n_ranks_equals_one_rank(work, ranks, batch):
-    common = ["train.steps=3", "train.bf16=false", f"train.batch_size={batch}"]
+    common = ["train.steps=3", f"train.batch_size={batch}", *EQUIVALENCE]
     train(work, "train-teacher", *common, f"train.out=runs/t1-{ranks}")
     train(work, "train-teacher", *common, f"train.out=runs/tn-{ranks}", ranks=ranks)
     assert max_abs_diff(work, f"runs/t1-{ranks}", f"runs/tn-{ranks}") <= 1e-5
@@ -64,7 +73,7 @@ def test_teacher_on_n_ranks_equals_one_rank(work, ranks, batch):
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
 def test_distillation_on_two_ranks_equals_one_rank(work, teacher):
-    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}"]
+    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}", *EQUIVALENCE]
     train(work, "distill", *common, "distill.out=runs/d1")
     train(work, "distill", *common, "distill.out=runs/d2", ranks=2)
     assert max_abs_diff(work, "runs/d1", "runs/d2") <= 1e-5
@@ -117,11 +126,13 @@ def wait_for_line(process, pattern, timeout=120):
     raise AssertionError("never saw " + pattern + " in:\n" + "".join(lines))
 
 
-@pytest.mark.parametrize("how, ranks", [("sigterm", 1), ("kill9", 1), ("sigterm", 2)])
+# mpirun forwards SIGUSR1 to its ranks (SLURM's --signal=USR1 path); SIGTERM it
+# turns into killing the job.
+@pytest.mark.parametrize("how, ranks", [("sigterm", 1), ("kill9", 1), ("sigusr1", 2)])
 def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
     if ranks > 1 and MPIRUN is None:
         pytest.skip("mpirun not installed")
-    common = ["train.steps=40", "checkpoint.every_steps=4", "checkpoint.keep=2", "train.bf16=false"]
+    common = ["train.steps=120", "checkpoint.every_steps=4", "checkpoint.keep=2", "train.bf16=false"]
     full, cut = f"runs/full-{how}-{ranks}", f"runs/cut-{how}-{ranks}"
     train(work, "train-teacher", *common, f"train.out={full}", ranks=ranks)
 
@@ -129,13 +140,13 @@ def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
                                            "train.log_every=1", ranks=ranks),
                                cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        wait_for_line(process, r"step (9|1\d)/40")  # past at least two checkpoints
-        process.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGKILL)
+        wait_for_line(process, r"step (9|1\d)/120")  # past at least two checkpoints
+        process.send_signal({"sigterm": signal.SIGTERM, "sigusr1": signal.SIGUSR1, "kill9": signal.SIGKILL}[how])
         rest, _ = process.communicate(timeout=120)
     finally:
         if process.poll() is None:
             process.kill()
-    if how == "sigterm":
+    if how != "kill9":
         assert process.returncode == 75, rest  # checkpointed: the requeue code
         assert "stopped with a checkpoint" in rest
     else:

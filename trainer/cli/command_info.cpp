@@ -59,7 +59,8 @@ void add_info_command(CommandSet& commands) {
 
     std::vector<ModelInfo> infos;
     {
-      ModelInfo s{"student"};
+      ModelInfo s;
+      s.name = "student";
       {
         auto m = make_student(cfg, /*load_weights=*/false);
         s.params = models::parameter_breakdown(*m);
@@ -73,7 +74,8 @@ void add_info_command(CommandSet& commands) {
                  {"decode_per_query", models::pose_decoder_flops(so.decoder, so.memory.slots, 1)}};
       infos.push_back(std::move(s));
 
-      ModelInfo t{to.transformer.bottleneck ? "teacher" : "teacher (history transformer)"};
+      ModelInfo t;
+      t.name = to.transformer.bottleneck ? "teacher" : "teacher (history transformer)";
       {
         auto m = make_teacher(cfg, false);
         t.params = models::parameter_breakdown(*m);
