@@ -29,6 +29,7 @@ target_link_libraries(chimera_base INTERFACE chimera_torch chimera_warnings)
 target_include_directories(chimera_base INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(chimera_base INTERFACE CHIMERA_VERSION="${PROJECT_VERSION}"
   CHIMERA_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+  CHIMERA_PYTHON="${CHIMERA_PYTHON_EXECUTABLE}"
   $<$<BOOL:${CHIMERA_HAS_CUDA}>:CHIMERA_HAS_CUDA=1>)
 
 # One precompiled header for LibTorch, reused by every target (see cmake/pch.h).

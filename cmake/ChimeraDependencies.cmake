@@ -2,8 +2,13 @@
 # target, so the folder CMakeLists only name what they use.
 
 # --- LibTorch: a user's Torch_DIR, else the PyPI torch wheel of python3 ---------
+# python3 renders the eval figures (matplotlib) and finds the torch wheel.
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+# The real interpreter behind a shim (pyenv), so children started by chimera
+# get the same Python (and packages) whatever their PATH.
+execute_process(COMMAND ${Python3_EXECUTABLE} -c "import sys; print(sys.executable)"
+  OUTPUT_VARIABLE CHIMERA_PYTHON_EXECUTABLE OUTPUT_STRIP_TRAILING_WHITESPACE)
 if(NOT Torch_DIR AND NOT DEFINED ENV{Torch_DIR})
-  find_package(Python3 COMPONENTS Interpreter REQUIRED)
   execute_process(
     COMMAND ${Python3_EXECUTABLE} -c "import torch; print(torch.utils.cmake_prefix_path)"
     OUTPUT_VARIABLE _torch_prefix OUTPUT_STRIP_TRAILING_WHITESPACE

@@ -16,7 +16,7 @@ distill:
   weight: 0.001
   bptt: 0
   teacher: cache
-  teacher_checkpoint: runs/paper-teacher/latest
+  teacher_checkpoint: runs/paper-teacher
   cache: runs/paper-cache
   epochs: 400
   out: runs/paper-student

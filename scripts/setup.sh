@@ -44,6 +44,8 @@ python3 -c "import h5py, numpy, matplotlib, pytest, yaml" 2>/dev/null || pip_ins
 
 launcher=()
 command -v ccache >/dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+# Relative paths in the cache key, so clones in other folders (CI) reuse the cache.
+export CCACHE_BASEDIR="$PWD"
 export CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
 if [ ! -f "$BUILD_DIR/build.ninja" ]; then
   # shellcheck disable=SC2086  # CHIMERA_CMAKE_ARGS is a list of flags on purpose

@@ -12,7 +12,7 @@
 #   --run-dir DIR         where the stages put their outputs (default runs/pipeline):
 #                         DIR/teacher (train.out), DIR/cache (cache.out, distill.cache),
 #                         DIR/student (distill.out); the teacher checkpoint handed to
-#                         build-cache and distill is DIR/teacher/latest
+#                         build-cache and distill is DIR/teacher (its latest valid checkpoint)
 #   --teacher-config F    config of train-teacher and build-cache (default configs/paper-teacher.yaml)
 #   --student-config F    config of distill (default configs/paper-student.yaml)
 #   --config F            one config for all three stages (e.g. configs/tiny.yaml)
@@ -62,7 +62,7 @@ export CHIMERA_HOME=${CHIMERA_HOME:-$home}
 teacher_out=$run_dir/teacher
 cache_out=$run_dir/cache
 student_out=$run_dir/student
-teacher_ckpt=$teacher_out/latest
+teacher_ckpt=$teacher_out  # a run directory: its latest valid checkpoint
 
 # submit DEPENDENCY SBATCH_ARGS SCRIPT ARGS... -> prints the job id (or a placeholder)
 submit() {

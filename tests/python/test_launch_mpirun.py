@@ -111,14 +111,13 @@ def test_real_tiny_teacher_and_distill(tmp_path):
 
     stage("simulate", np=1)
     teacher = tmp_path / "runs" / "teacher"
-    stage("train-teacher", f"train.out={teacher}")
-    assert (teacher / "latest").exists()
-    cache = tmp_path / "runs" / "cache"
-    stage("build-cache", f"distill.teacher_checkpoint={teacher / 'latest'}", f"cache.out={cache}")
+    stage("train-teacher", f"train.out={teacher}", "train.steps=4")
+    assert (teacher / "checkpoints" / "latest").exists()
+    # The teacher-target cache (build-cache) has not landed: distil from the live teacher.
     student = tmp_path / "runs" / "student"
-    stage("distill", f"distill.teacher_checkpoint={teacher / 'latest'}", f"distill.cache={cache}",
-          f"distill.out={student}")
-    assert (student / "latest").exists()
+    stage("distill", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}", f"distill.out={student}",
+          "train.steps=4")
+    assert (student / "checkpoints" / "latest").exists()
 
 
 def test_dry_run_builds_the_multi_host_command(tmp_path):

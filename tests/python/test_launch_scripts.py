@@ -156,4 +156,4 @@ def test_pipeline_dry_run_chains_the_stages(tmp_path):
         assert f"launch/slurm/{script}.sbatch --config configs/tiny.yaml" in line
         assert "--nodes=2 --time=1:00:00" in line and line.rstrip().endswith("train.seed=3")
     assert f"distill.cache={tmp_path}/r/cache" in lines[2]
-    assert f"distill.teacher_checkpoint={tmp_path}/r/teacher/latest" in lines[1]
+    assert f"distill.teacher_checkpoint={tmp_path}/r/teacher" in lines[1]

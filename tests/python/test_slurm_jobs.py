@@ -272,7 +272,7 @@ def test_pipeline_chains_the_three_stages(cluster, work):
         assert rec["JobState"] == "COMPLETED", f"{stage}: {rec}\n{batch_log(work, ids[stage])}"
     assert checkpoint_step(run / "teacher") == 5
     log = batch_log(work, ids["student"])
-    assert f"distill.teacher_checkpoint={run}/teacher/latest" in log
+    assert f"distill.teacher_checkpoint={run}/teacher" in log
     assert f"distill.cache={run}/cache" in log
     if PAYLOAD == "standin":
         def t(stage, what):

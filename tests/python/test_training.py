@@ -3,6 +3,7 @@ real `mpirun`: the same global batch on 1, 2 and 3 ranks gives the same
 parameters; a run stopped by SIGTERM (or killed with -9) and resumed ends
 exactly where the uninterrupted run ends; the Kinaema baseline is distillation
 with lambda = 0; losses go down."""
+import json
 import os
 import re
 import shutil
@@ -155,3 +156,42 @@ def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
     assert "resumed from" in resumed.stdout
     diff = max_abs_diff(work, full, cut)
     assert diff == 0.0 if ranks == 1 else diff <= 1e-6
+
+
+def test_max_minutes_checkpoints_and_exits_with_the_requeue_code(work):
+    result = subprocess.run(chimera_cmd("train-teacher", "--config", TINY, "train.steps=50", "train.max_minutes=1e-6",
+                                        "train.out=runs/max-minutes"), cwd=work, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 75, result.stdout[-1000:] + result.stderr[-1000:]
+    info = run_chimera("checkpoint", "info", "runs/max-minutes", "--json", cwd=work)
+    assert info.returncode == 0, info.stderr
+    assert json.loads(info.stdout)["step"] == 1  # stopped (and saved) after its first step
+
+
+def test_distillation_leaves_the_teacher_untouched(work, teacher):
+    before = run_chimera("checkpoint", "info", teacher, "--json", cwd=work).stdout
+    train(work, "distill", "train.steps=2", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}",
+          "distill.out=runs/untouched")
+    assert run_chimera("checkpoint", "info", teacher, "--json", cwd=work).stdout == before
+    assert max_abs_diff(work, teacher, teacher) == 0.0
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_eval_on_two_ranks_equals_one_rank(work, teacher):
+    test_split = run_chimera("simulate", "--config", TINY, "data.split=test", "data.forward_m=0.25",
+                             "data.turn_deg=10", cwd=work)
+    assert test_split.returncode == 0, test_split.stderr
+    train(work, "distill", "--baseline", "train.steps=2", "distill.out=runs/eval-student")
+    checkpoints = f"eval.checkpoints=[{teacher},runs/eval-student]"
+    train(work, "eval", checkpoints, "eval.out=runs/eval1")
+    train(work, "eval", checkpoints, "eval.out=runs/eval2", ranks=2)
+    one, two = (json.loads((work / f"runs/{d}/results.json").read_text()) for d in ("eval1", "eval2"))
+    for a, b in zip(one["models"], two["models"]):
+        assert a["table"] == b["table"]
+        assert a["matrix"]["cells"] == b["matrix"]["cells"]
+        assert a["query_age"] == b["query_age"]
+        assert a["encoded_length"] == b["encoded_length"]
+        assert sum(entry["accuracy"]["total"] for entry in a["table"]) > 0
+    assert two["settings"]["world_size"] == 2
+    for figure in ["fig1_accuracy_vs_query_age.png", "fig3_accuracy_matrix.png"]:
+        assert (work / "runs/eval2/figures" / figure).stat().st_size > 1000

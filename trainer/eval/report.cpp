@@ -89,7 +89,10 @@ void render_figures(const std::string& results_json, const std::string& figures_
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  std::string python = "python3";
+  // The interpreter CMake found (it has matplotlib after scripts/setup.sh), not
+  // whatever `python3` a launcher's PATH resolves to; CHIMERA_PYTHON overrides.
+  const char* chosen = std::getenv("CHIMERA_PYTHON");
+  std::string python = chosen && *chosen ? chosen : CHIMERA_PYTHON;
   std::vector<std::string> args = {python, script, results_json, figures_dir};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
