@@ -260,9 +260,8 @@ TEST(EvalReport, MissingPlotToolsAreNamed) {
               std::string::npos);
   }
   {
-    const auto empty = dir / "empty_bin";
-    make_dir(empty);
-    EnvGuard path("PATH", empty.string());
+    // The interpreter (CHIMERA_PYTHON, default: the one CMake found) does not exist.
+    EnvGuard python("CHIMERA_PYTHON", (dir / "no_such_bin" / "python3").string());
     EXPECT_NE(error_of([&] { render_figures(json, (dir / "f").string()); }).find("python3"), std::string::npos);
   }
   {
@@ -271,7 +270,7 @@ TEST(EvalReport, MissingPlotToolsAreNamed) {
     make_dir(fake);
     std::ofstream(fake / "python3") << "#!/bin/sh\necho 'No module named matplotlib' >&2\nexit 3\n";
     ::chmod((fake / "python3").c_str(), 0755);
-    EnvGuard path("PATH", fake.string());
+    EnvGuard python("CHIMERA_PYTHON", (fake / "python3").string());
     const auto msg = error_of([&] { render_figures(json, (dir / "f").string()); });
     EXPECT_NE(msg.find("matplotlib is missing"), std::string::npos) << msg;
   }

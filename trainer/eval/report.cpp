@@ -101,7 +101,7 @@ void render_figures(const std::string& results_json, const std::string& figures_
   const int rc = posix_spawnp(&pid, python.c_str(), &actions, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0)
-    throw std::runtime_error("cannot run python3 for " + script + " (" + std::strerror(rc) +
+    throw std::runtime_error("cannot run " + python + " for " + script + " (" + std::strerror(rc) +
                              "): install python3 with matplotlib (scripts/setup.sh)");
   int status = 0;
   while (waitpid(pid, &status, 0) < 0) {
@@ -113,7 +113,7 @@ void render_figures(const std::string& results_json, const std::string& figures_
   }
   const std::string output = read_tail(log);
   if (WIFEXITED(status) && WEXITSTATUS(status) == 127)
-    throw std::runtime_error("python3 not found (needed by " + script + "): install python3 with matplotlib");
+    throw std::runtime_error(python + " not found (needed by " + script + "): install python3 with matplotlib");
   if (WIFEXITED(status) && WEXITSTATUS(status) == kMissingMatplotlib)
     throw std::runtime_error("matplotlib is missing for python3 (needed by " + script +
                              "): pip install matplotlib (scripts/setup.sh)\n" + output);
