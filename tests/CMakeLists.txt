@@ -54,4 +54,9 @@ foreach(py ${py_tests})
   add_test(NAME py.${stem} COMMAND ${Python3_EXECUTABLE} -m pytest -q -x -p no:cacheprovider ${py})
   set_tests_properties(py.${stem} PROPERTIES TIMEOUT 900
     ENVIRONMENT "CHIMERA_BIN=$<TARGET_FILE:chimera>;CHIMERA_SOURCE_DIR=${PROJECT_SOURCE_DIR};${CHIMERA_MPI_ENV}")
+  # The one-node SLURM tests time signals and requeues: run them alone, not
+  # beside other tests competing for the two cores.
+  if(stem MATCHES "^test_slurm_")
+    set_tests_properties(py.${stem} PROPERTIES RUN_SERIAL TRUE)
+  endif()
 endforeach()
