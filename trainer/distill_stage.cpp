@@ -49,10 +49,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   TrainingSession session(config, setup, *student, "student");
   prepare_run_dir(config, run_dir, options.print_config);
 
-  data::SamplerState start;
-  if (auto checkpoint = session.resume()) {
-    start = data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at("sampler"));
-  }
+  const data::SamplerState start = resume_with_sampler(session);
   const SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
                          config.cache.stride);
   data::BatchOptions batch_options;
@@ -128,7 +125,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
         out.data_wait_s = loader.last_data_wait_seconds();
         return out;
       },
-      [&](checkpoints::SaveRequest& request) { request.rank_blobs["sampler"] = loader.state().to_string(); });
+      [&](checkpoints::SaveRequest& request) { save_sampler(loader, request); });
   return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
 }
 

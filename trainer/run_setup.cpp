@@ -49,4 +49,18 @@ data::SamplerOptions sampler_options(const config::Config& config, int64_t episo
   return options;
 }
 
+namespace {
+constexpr const char* kSamplerBlob = "sampler";
+}  // namespace
+
+data::SamplerState resume_with_sampler(TrainingSession& session) {
+  auto checkpoint = session.resume();
+  if (!checkpoint) return {};
+  return data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at(kSamplerBlob));
+}
+
+void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request) {
+  request.rank_blobs[kSamplerBlob] = loader.state().to_string();
+}
+
 }  // namespace chimera::trainer

@@ -8,7 +8,9 @@
 #include "data/batch_builder.h"
 #include "data/batch_loader.h"
 #include "data/episode_dataset.h"
+#include "checkpoints/save_request.h"
 #include "trainer/config/config.h"
+#include "trainer/training_session.h"
 
 namespace chimera::trainer {
 
@@ -22,5 +24,12 @@ data::LoaderOptions loader_options(const config::Config& config);
 
 // Sampler of this rank over `episodes`, `global_batch` split over the world.
 data::SamplerOptions sampler_options(const config::Config& config, int64_t episodes, int rank, int world);
+
+// Resumes the session (model, optimizer, RNG: checkpoint.resume) and returns
+// where this rank's data sampler stood then ({} on a fresh start).
+data::SamplerState resume_with_sampler(TrainingSession& session);
+
+// Stores this rank's sampler position in a checkpoint, for resume_with_sampler.
+void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request);
 
 }  // namespace chimera::trainer

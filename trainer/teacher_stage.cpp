@@ -21,10 +21,7 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   TrainingSession session(config, setup, *teacher, "teacher");
   prepare_run_dir(config, run_dir, options.print_config);
 
-  data::SamplerState start;
-  if (auto checkpoint = session.resume()) {
-    start = data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at("sampler"));
-  }
+  const data::SamplerState start = resume_with_sampler(session);
   data::BatchOptions batch_options;
   batch_options.min_len = config.train.min_len;
   batch_options.max_len = config.train.max_len;
@@ -72,7 +69,7 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
         out.data_wait_s = loader.last_data_wait_seconds();
         return out;
       },
-      [&](checkpoints::SaveRequest& request) { request.rank_blobs["sampler"] = loader.state().to_string(); });
+      [&](checkpoints::SaveRequest& request) { save_sampler(loader, request); });
   return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
 }
 

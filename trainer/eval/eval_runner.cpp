@@ -19,6 +19,7 @@
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
 #include "trainer/teacher_targets.h"
+#include "trainer/training_session.h"
 
 namespace chimera::trainer {
 namespace {
@@ -145,8 +146,8 @@ void sum_over_ranks(ModelResult& result, launch::Communicator& comm) {
 }  // namespace
 
 EvalResults run_evaluation(const config::Config& config) {
-  auto& world = launch::World::init({config.train.device != "cpu"});
-  const torch::Device device = config.train.device == "cpu" ? torch::Device(torch::kCPU) : world.device();
+  const torch::Device device = training_device(config.train);
+  auto& world = launch::World::get();
   auto comm = world.new_communicator(communicator_options(config.distributed), torch::Device(torch::kCPU));
   if (config.eval.checkpoints.empty()) {
     throw std::invalid_argument("eval.checkpoints is empty: name the checkpoints to evaluate, "
