@@ -25,6 +25,11 @@
 #   CHIMERA_MPIRUN      mpirun to use (default: mpirun on PATH)
 #   CHIMERA_MPIRUN_ARGS extra mpirun arguments, split on spaces (e.g. "--mca btl_tcp_if_include eth0")
 #   CHIMERA_LOG_DIR     per-rank logs rank-<R>.log (default: logs/mpirun-<timestamp>; "" = none)
+#   CHIMERA_MPI_KILL_TIMEOUT_S  OpenMPI's odls_base_sigkill_timeout (its default: 1 s): when mpirun
+#                       ends a job (it got SIGTERM, or a rank exited non-zero, e.g. 75 a moment
+#                       before the others) it sends SIGCONT, waits T, SIGTERM, waits T, SIGKILL.
+#                       Raise it (e.g. 15) so that a SIGTERM'd job has time to write its
+#                       checkpoint; every exit 75 then takes about 2 T longer
 #
 # Exported to every rank with -x (mpirun does not forward the environment to remote hosts):
 #   CHIMERA_*, NCCL_*, CUDA_*, UCX_*, OMP_NUM_THREADS, LD_LIBRARY_PATH, PATH.
@@ -39,6 +44,10 @@
 #                       (OMPI_MCA_* are read by mpirun itself and forwarded to every rank)
 #   OMPI_MCA_btl_tcp_if_include  the interface for MPI's TCP traffic (same rule as NCCL's)
 # Running as root (containers): --allow-run-as-root is added when uid is 0.
+# Signals: SIGUSR1 to mpirun (this script exec's it) is forwarded to every rank at once: the
+# graceful stop (checkpoint, exit 75). SIGTERM makes mpirun end the job (SIGTERM to the ranks
+# after CHIMERA_MPI_KILL_TIMEOUT_S, SIGKILL after twice that): the ranks checkpoint if they have
+# the time, and mpirun exits 1, not 75. Prefer SIGUSR1.
 # Exit code: mpirun's, i.e. Chimera's; 75 = checkpointed after SIGUSR1/SIGTERM or
 # train.max_minutes, restart with checkpoint.resume=auto.
 set -euo pipefail
@@ -107,6 +116,7 @@ cmd=("${CHIMERA_MPIRUN:-mpirun}" -np "$np" --map-by "ppr:${ppn}:node" --bind-to 
 [ "$(id -u)" -eq 0 ] && cmd+=(--allow-run-as-root)
 # Report where each rank was bound: the first thing to look at when a job is slow.
 cmd+=(--report-bindings)
+[ -n "${CHIMERA_MPI_KILL_TIMEOUT_S:-}" ] && cmd+=(--mca odls_base_sigkill_timeout "$CHIMERA_MPI_KILL_TIMEOUT_S")
 
 export NCCL_NVLS_ENABLE=${NCCL_NVLS_ENABLE:-0}
 export CHIMERA_EXPECT_WORLD_SIZE=$np

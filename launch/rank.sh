@@ -13,7 +13,13 @@
 #          binds one GPU per task (--gpus-per-task / --gpu-bind), where each rank sees its own;
 #   4. copies stdout+stderr into CHIMERA_LOG_DIR/rank-<R>.log when CHIMERA_LOG_DIR is set
 #      (before step 2, so the world line and any refusal are in the rank's log), and
-#   5. exec's the command, so signals from srun/mpirun (USR1, TERM) reach Chimera itself.
+#   5. exec's the command, so signals from srun/mpirun (USR1, TERM) reach Chimera itself, with
+#      SIGUSR1 *ignored*: a preemption signal that comes while the task is still starting (this
+#      script, the exec, loading LibTorch) is dropped instead of killing it; Chimera catches
+#      SIGUSR1 from its first instruction on (launch/signals.h) and the sbatch script sends it
+#      again while the step runs. A payload that is a shell script must reset the disposition
+#      first (bash cannot trap a signal ignored on entry): `exec env --default-signal=USR1 "$0" "$@"`
+#      (tests/slurm/fake_chimera.sh does).
 # Chimera repeats checks 3 after MPI_Init (it also catches "N singletons": srun with the wrong
 # --mpi plugin, where every process believes it is rank 0 of 1).
 #
@@ -24,6 +30,8 @@
 #   CHIMERA_GPUS_PER_TASK_BOUND=1  each task is bound to its own GPU by the scheduler
 #   CUDA_VISIBLE_DEVICES, SLURM_GPUS_PER_TASK, SLURM_STEP_GPUS, SLURM_JOB_GPUS: GPUs seen
 set -euo pipefail
+# SIGUSR1 ignored from here through the exec (step 5); inherited by the command.
+trap '' USR1
 
 if [ $# -eq 0 ]; then
   echo "usage: $0 COMMAND [ARGS...]   (run under mpirun or srun)" >&2

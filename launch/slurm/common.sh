@@ -13,8 +13,9 @@
 #      CHIMERA_TIME_MARGIN_S, so Chimera checkpoints and exits before SLURM kills it. ARGS come
 #      last and win (a user's train.max_minutes=... overrides ours);
 #   3. on SIGUSR1 (from `#SBATCH --signal=B:USR1@120`, or `scancel --signal=USR1 --batch`),
-#      forwards the signal to the step (srun and mpirun both pass USR1 on to every task);
-#      Chimera checkpoints at the next step boundary and exits 75;
+#      forwards the signal to the step (srun and mpirun both pass USR1 on to every task), also
+#      when it came before the step started, and repeats it while the step runs (see "signals"
+#      below); Chimera checkpoints at the next step boundary and exits 75;
 #   4. when the step exits 75 (EX_TEMPFAIL: checkpointed, not finished; after a signal or
 #      train.max_minutes), requeues itself with `scontrol requeue` (needs `--requeue`) and the
 #      job starts again under the same job id, SLURM_RESTART_COUNT + 1. Any other code is the
@@ -34,6 +35,8 @@
 #                          120 s plus the time a large checkpoint takes to write)
 #   CHIMERA_NO_REQUEUE=1   report exit 75 instead of requeueing
 #   CHIMERA_REQUEUE_CODE   the requeue exit code (default 75, Chimera's EX_TEMPFAIL)
+#   CHIMERA_SIGNAL_DELAY_S  forward SIGUSR1 once the launcher has run this long (default 3)
+#   CHIMERA_SIGNAL_REPEAT_S  send SIGUSR1 to the step again every this many seconds (default 20)
 # NCCL_* / OMPI_* settings: see launch/mpirun.sh; srun passes the whole environment to tasks.
 
 CHIMERA_REQUEUE_CODE=${CHIMERA_REQUEUE_CODE:-75}
@@ -91,10 +94,74 @@ chimera_slurm_check_allocation() {
   fi
 }
 
+# -- signals ----------------------------------------------------------------------------------
+# SIGUSR1 may come at any time: before the step exists (a job that starts, or restarts, with less
+# time left than the --signal lead gets it at once), while the tasks are still starting, or twice
+# (`scancel --full` signals this shell and every task). The traps are set first thing; the signal
+# is forwarded as soon as a step runs and sent again every CHIMERA_SIGNAL_REPEAT_S while the step
+# lives. Repeating is harmless (Chimera's second SIGUSR1 changes nothing) and covers a task that
+# had not started Chimera yet (launch/rank.sh ignores SIGUSR1 until Chimera catches it, so an early
+# signal is lost, never fatal).
+_chimera_signals=0      # trapped signals so far (tells an interrupted `wait` from the step's end)
+_chimera_usr1=0         # 1 once SIGUSR1 arrived
+_chimera_terminated=0   # 1 once SIGTERM arrived
+_chimera_step_pid=""
+_chimera_step_started=0
+_chimera_forwarder=""
+
+# Background loop: SIGUSR1 to the step now (or once the launcher has been running
+# CHIMERA_SIGNAL_DELAY_S: srun and mpirun die of a SIGUSR1 that comes before they install their
+# handlers), then every CHIMERA_SIGNAL_REPEAT_S, until the step is gone. It ignores SIGUSR1 itself
+# (`scancel --full` signals every process of the batch step).
+_chimera_start_forwarder() {
+  [ -n "$_chimera_step_pid" ] && [ -z "$_chimera_forwarder" ] || return 0
+  local pid=$_chimera_step_pid repeat=${CHIMERA_SIGNAL_REPEAT_S:-20} n=0
+  local young=$(( ${CHIMERA_SIGNAL_DELAY_S:-3} - (SECONDS - _chimera_step_started) ))
+  (
+    # Sleeps in the background and waits for them: bash runs the TERM trap (sent when the step
+    # has ended) only once the foreground command is done, `wait` returns at once instead.
+    nap=""
+    trap '' USR1
+    trap '[ -n "$nap" ] && kill "$nap" 2>/dev/null; exit 0' TERM
+    if [ "$young" -gt 0 ]; then sleep "$young" & nap=$!; wait "$nap" || true; fi
+    while kill -0 "$pid" 2>/dev/null; do
+      n=$((n + 1))
+      echo "chimera sbatch: SIGUSR1 -> step (pid ${pid}, ${n}): checkpoint and exit ${CHIMERA_REQUEUE_CODE}"
+      kill -USR1 "$pid" 2>/dev/null || break
+      sleep "$repeat" & nap=$!
+      wait "$nap" || true
+    done
+  ) &
+  _chimera_forwarder=$!
+}
+
+_chimera_on_usr1() {
+  _chimera_signals=$((_chimera_signals + 1))
+  if [ "$_chimera_usr1" = 0 ]; then
+    _chimera_usr1=1
+    echo "chimera sbatch: SIGUSR1 (time limit near, or preemption): asking the step to checkpoint"
+  fi
+  _chimera_start_forwarder
+}
+
+_chimera_on_term() {
+  _chimera_signals=$((_chimera_signals + 1))
+  _chimera_terminated=1
+  echo "chimera sbatch: SIGTERM (cancelled, preempted or out of time): the step checkpoints, no requeue"
+}
+
 chimera_slurm_stage() {
+  # Before anything else (see above): an untrapped SIGUSR1 would end this shell.
+  trap _chimera_on_usr1 USR1
+  # SIGTERM (scancel, preemption, time limit) reaches every task directly from SLURM (and srun
+  # forwards its own: Chimera takes a second SIGTERM calmly); this shell stays alive to report the
+  # step's exit code instead of dying before it. A job that got SIGTERM is never requeued by this
+  # script: `scancel` means stop (scontrol would otherwise requeue a cancelled job), and
+  # preemption with PreemptMode=REQUEUE is requeued by SLURM itself.
+  trap _chimera_on_term TERM
   local stage=$1
   shift
-  local home bin launcher left margin minutes rc step_pid terminated
+  local home bin launcher left margin minutes rc seen
   home=$(chimera_slurm_home) || exit 2
   bin=${CHIMERA_BIN:-$home/build/chimera}
   launcher=${CHIMERA_LAUNCHER:-srun}
@@ -142,26 +209,29 @@ chimera_slurm_stage() {
   # The step runs in the background so that this shell can take SIGUSR1 while it waits
   # (bash runs a trap only between commands, and `wait` returns early for a trapped signal).
   "${cmd[@]}" &
-  step_pid=$!
-  # shellcheck disable=SC2064  # step_pid is fixed now, on purpose
-  trap "echo 'chimera sbatch: SIGUSR1: asking the step to checkpoint and exit ${CHIMERA_REQUEUE_CODE}'; kill -USR1 ${step_pid} 2>/dev/null || true" USR1
-  # SIGTERM (scancel, preemption, time limit) reaches every task directly from SLURM; this shell
-  # stays alive to report the step's exit code instead of dying before it.
-  # A job that got SIGTERM is never requeued by this script: `scancel` means stop (scontrol
-  # would otherwise requeue a cancelled job), and preemption with PreemptMode=REQUEUE is
-  # requeued by SLURM itself.
-  terminated=0
-  trap "terminated=1; echo 'chimera sbatch: SIGTERM (cancelled, preempted or out of time): the step checkpoints, no requeue'" TERM
+  _chimera_step_pid=$!
+  _chimera_step_started=$SECONDS
+  [ "$_chimera_usr1" = 1 ] && _chimera_start_forwarder  # the signal came before the step
   while :; do
+    seen=$_chimera_signals
     rc=0
-    wait "$step_pid" || rc=$?
-    kill -0 "$step_pid" 2>/dev/null || break  # still running: the wait was cut by a signal
+    wait "$_chimera_step_pid" || rc=$?
+    # > 128 and a trap ran: `wait` was cut short, the step may still run (bash keeps the exit
+    # status of a step that ended meanwhile, so waiting again is always right).
+    [ "$rc" -gt 128 ] && [ "$seen" != "$_chimera_signals" ] && continue
+    break
   done
-  trap - USR1 TERM
+  if [ -n "$_chimera_forwarder" ]; then
+    kill "$_chimera_forwarder" 2>/dev/null || true
+    wait "$_chimera_forwarder" 2>/dev/null || true
+  fi
   echo "chimera sbatch: step exited ${rc}"
+  # From here on a signal must not cut `scontrol requeue` short.
+  trap '' USR1
+  trap - TERM
 
   if [ "$rc" -eq "$CHIMERA_REQUEUE_CODE" ]; then
-    if [ "${CHIMERA_NO_REQUEUE:-0}" = 1 ] || [ "$terminated" = 1 ]; then
+    if [ "${CHIMERA_NO_REQUEUE:-0}" = 1 ] || [ "$_chimera_terminated" = 1 ]; then
       echo "chimera sbatch: checkpointed; not requeueing (CHIMERA_NO_REQUEUE=1 or SIGTERM)"
       exit "$rc"
     fi

@@ -172,11 +172,43 @@ TEST(Signals, SigtermAndSigusr1SetTheStopFlag) {
   std::raise(SIGUSR1);
   EXPECT_TRUE(stop_requested());
   EXPECT_EQ(stop_signal(), SIGUSR1);
+  std::raise(SIGUSR1);  // a repeated SIGUSR1 changes nothing
+  EXPECT_EQ(stop_signal(), SIGUSR1);
   clear_stop_request();
   std::raise(SIGTERM);
   EXPECT_EQ(stop_signal(), SIGTERM);
-  install_stop_handlers();  // the first SIGTERM reset it to the default
+  // scancel: slurmstepd's SIGTERM plus the one srun forwards. The second must not
+  // kill the process before the checkpoint is written (it used to).
+  std::raise(SIGTERM);
+  EXPECT_EQ(stop_signal(), SIGTERM);
+  EXPECT_EQ(sigterm_count(), 2);
   clear_stop_request();
+  EXPECT_EQ(sigterm_count(), 0);
+}
+
+TEST(Signals, Sigusr1IsCaughtBeforeTheHandlersAreInstalled) {
+  // A static initializer of launch/signals.cpp catches SIGUSR1 before main(): a
+  // preemption signal during start-up (MPI_Init, data, model) is kept, not fatal.
+  struct sigaction current {};
+  ASSERT_EQ(sigaction(SIGUSR1, nullptr, &current), 0);
+  EXPECT_NE(current.sa_handler, SIG_DFL);
+  EXPECT_NE(current.sa_handler, SIG_IGN);
+}
+
+TEST(Signals, ThirdSigtermEndsTheProcess) {
+  if (std::getenv("OMPI_COMM_WORLD_SIZE") != nullptr) GTEST_SKIP() << "forks: world size 1 only";
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_EXIT(
+      {
+        install_stop_handlers();
+        clear_stop_request();
+        std::raise(SIGTERM);
+        std::raise(SIGTERM);
+        if (!stop_requested()) std::_Exit(3);
+        std::raise(SIGTERM);
+        std::_Exit(4);  // not reached
+      },
+      ::testing::KilledBySignal(SIGTERM), "SIGTERM for the third time");
 }
 
 TEST(Signals, AnyRankFlaggedAgreesAcrossRanks) {

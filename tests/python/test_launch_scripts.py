@@ -157,3 +157,74 @@ def test_pipeline_dry_run_chains_the_stages(tmp_path):
         assert "--nodes=2 --time=1:00:00" in line and line.rstrip().endswith("train.seed=3")
     assert f"distill.cache={tmp_path}/r/cache" in lines[2]
     assert f"distill.teacher_checkpoint={tmp_path}/r/teacher" in lines[1]
+
+
+def test_rank_starts_the_command_with_sigusr1_ignored():
+    # A SIGUSR1 that reaches a task before Chimera catches it (launch/signals.h) is dropped,
+    # not fatal; Chimera installs its handler over the inherited "ignore".
+    p = subprocess.run([str(RANK_SH), "grep", "^SigIgn:", "/proc/self/status"], capture_output=True,
+                       text=True, env=clean_env())
+    assert p.returncode == 0, p.stderr
+    ignored = int(p.stdout.split("SigIgn:")[1].split()[0], 16)
+    assert ignored & (1 << (10 - 1)), p.stdout  # SIGUSR1 = 10
+
+
+def fake_step(tmp_path, body):
+    """Stub `srun` / `scontrol` / `squeue` for chimera_slurm_stage. The stub srun is the step:
+    it records each SIGUSR1 in tmp/step.log and runs `body` (bash) with $n = SIGUSR1s so far."""
+    stub = tmp_path / "bin"
+    stub.mkdir(exist_ok=True)
+    log = tmp_path / "step.log"
+    (stub / "srun").write_text(
+        "#!/bin/bash\n"
+        f"n=0; trap 'n=$((n + 1)); echo \"usr1 $n\" >>{log}' USR1\n"
+        f"echo started >>{log}\n"
+        f"for ((i = 0; i < 200; i++)); do {body}; sleep 0.05 & wait $! || true; done\n"
+        "exit 0\n")
+    (stub / "scontrol").write_text(f"#!/bin/sh\n[ \"$1\" = show ] || echo \"scontrol $*\" >>{log}\n")
+    # squeue (asked for the time left before the step starts) also plays the preempting admin:
+    # SIGUSR1 to the batch shell before the step exists.
+    (stub / "squeue").write_text("#!/bin/sh\n[ -n \"$EARLY_USR1\" ] && kill -USR1 \"$BATCH_PID\"\n"
+                                 "echo 10:00\n")
+    for name in ("srun", "scontrol", "squeue"):
+        (stub / name).chmod(0o755)
+    return stub, log
+
+
+def run_stage(tmp_path, stub, **vars):
+    env = clean_env(SLURM_JOB_ID=42, SLURM_JOB_NAME="t", SLURM_NTASKS=2, SLURM_TASKS_PER_NODE=2,
+                    CHIMERA_HOME=SOURCE_DIR, CHIMERA_BIN="/bin/true", CHIMERA_LOG_ROOT=tmp_path / "logs",
+                    CHIMERA_SIGNAL_DELAY_S=1, **vars)
+    env["PATH"] = f"{stub}:{env['PATH']}"
+    return subprocess.run(["bash", "-c", f"set -euo pipefail; export BATCH_PID=$$; source {COMMON_SH};"
+                                         " chimera_slurm_stage train-teacher"],
+                          capture_output=True, text=True, env=env, timeout=60)
+
+
+def test_sigusr1_before_the_step_is_forwarded_once_it_runs(tmp_path):
+    # The job got its SIGUSR1 before the step existed (e.g. restarted with less time left than
+    # the --signal lead): the batch shell must survive it and pass it on once the step runs.
+    stub, log = fake_step(tmp_path, '[ "$n" -ge 1 ] && exit 75')
+    p = run_stage(tmp_path, stub, EARLY_USR1=1)
+    assert p.returncode == 0, p.stdout + p.stderr
+    events = log.read_text().splitlines()
+    assert events == ["started", "usr1 1", "scontrol requeue 42"], (events, p.stdout)
+    assert "step exited 75" in p.stdout and "requeueing job 42" in p.stdout, p.stdout
+
+
+def test_sigusr1_is_sent_again_while_the_step_runs(tmp_path):
+    # A task that was still starting when the first SIGUSR1 came drops it (rank.sh ignores
+    # SIGUSR1 until Chimera catches it): the batch shell repeats it until the step ends.
+    stub, log = fake_step(tmp_path, '[ "$n" -ge 2 ] && exit 75')
+    p = run_stage(tmp_path, stub, EARLY_USR1=1, CHIMERA_SIGNAL_REPEAT_S=1)
+    assert p.returncode == 0, p.stdout + p.stderr
+    events = log.read_text().splitlines()
+    assert events == ["started", "usr1 1", "usr1 2", "scontrol requeue 42"], (events, p.stdout)
+
+
+def test_step_exit_code_survives_signals_during_wait(tmp_path):
+    # SIGUSR1 interrupts `wait`; the script waits again and reports the step's own exit code.
+    stub, log = fake_step(tmp_path, '[ "$n" -ge 1 ] && exit 3')
+    p = run_stage(tmp_path, stub, EARLY_USR1=1)
+    assert p.returncode == 3, p.stdout + p.stderr
+    assert "step exited 3" in p.stdout and "scontrol requeue" not in log.read_text()

@@ -1,12 +1,21 @@
 """The sbatch scripts in launch/slurm/ against a real one-node SLURM (slurmctld + slurmd on
-loopback, brought up by tests/slurm/cluster.sh in a temporary directory, torn down at the end).
+loopback, brought up by tests/slurm/cluster.sh in a temporary directory, torn down at the end),
+running the real `chimera` stages on the tiny config with 2 tasks.
 
-The payload the jobs run is swappable. Until `chimera train-teacher` / `build-cache` / `distill`
-exist, the jobs run tests/slurm/fake_chimera.sh, a stand-in with Chimera's command line and its
-specified preemption behaviour (checkpoint every k steps, SIGUSR1 -> checkpoint + exit 75,
-checkpoint.resume=auto). Switch to the real binary with the one line below (or the environment
-variable CHIMERA_SLURM_PAYLOAD=chimera).
+They run by default wherever Debian's slurmctld, slurmd, slurm-client and munge are installed
+(scripts/setup.sh) and the tests run as root (SlurmUser=root), and skip with the reason otherwise.
+CHIMERA_SLURM_PAYLOAD=standin runs tests/slurm/fake_chimera.sh (the stand-in with Chimera's command
+line and preemption behaviour) instead; the pipeline test falls back to it by itself while
+`chimera build-cache` says "not implemented yet".
+
+Timing notes (what made the first version flaky under load):
+- jobs get --time=5: the templates' `--signal=B:USR1@120` fires as soon as a job has less than
+  120 s left, so a --time=2 job got a preemption signal a few seconds in (at slurmctld's next
+  periodic check), checkpointed, requeued and restarted in tests that never asked for it;
+- preemption is signalled only after the first checkpoint exists, so the run is past start-up
+  (the scripts cope with an earlier signal too: launch/signals.h, launch/slurm/common.sh).
 """
+import json
 import os
 import re
 import shutil
@@ -19,24 +28,28 @@ import pytest
 
 from conftest import CHIMERA_BIN, SOURCE_DIR
 
-PAYLOAD = os.environ.get("CHIMERA_SLURM_PAYLOAD", "standin")  # "standin" | "chimera"
+PAYLOAD = os.environ.get("CHIMERA_SLURM_PAYLOAD", "chimera")  # "chimera" | "standin"
 
 STANDIN = SOURCE_DIR / "tests" / "slurm" / "fake_chimera.sh"
 CLUSTER = SOURCE_DIR / "tests" / "slurm" / "cluster.sh"
 SLURM_DIR = SOURCE_DIR / "launch" / "slurm"
+TINY = SOURCE_DIR / "configs" / "tiny.yaml"
 REQUEUE_CODE = 75
 
-# Opt-in for now: on the 2-core CI machine two of these (USR1 preemption,
-# mpirun inside the allocation) failed intermittently under load (the payload
-# died of SIGUSR1 / a requeue raced), while passing alone. Run them with
-# CHIMERA_SLURM_TESTS=1 until that is fixed (see the open launching issue).
-pytestmark = [
-    pytest.mark.skipif(not os.environ.get("CHIMERA_SLURM_TESTS"),
-                       reason="set CHIMERA_SLURM_TESTS=1 to bring up a one-node SLURM (flaky under load)"),
-    pytest.mark.skipif(
-        shutil.which("slurmctld") is None or shutil.which("munged") is None or os.geteuid() != 0,
-        reason="needs root and Debian's slurmctld/slurmd/slurm-client/munge (scripts/setup.sh)"),
-]
+
+def _missing():
+    need = ["slurmctld", "slurmd", "munged", "sbatch", "scontrol", "squeue", "sinfo", "srun"]
+    missing = [b for b in need if shutil.which(b) is None]
+    if missing:
+        return f"needs Debian's slurmctld/slurmd/slurm-client/munge (scripts/setup.sh); missing: {' '.join(missing)}"
+    if os.geteuid() != 0:
+        return "needs root (the throw-away cluster runs with SlurmUser=root)"
+    if PAYLOAD == "chimera" and not os.access(CHIMERA_BIN, os.X_OK):
+        return f"chimera binary {CHIMERA_BIN} not built"
+    return ""
+
+
+pytestmark = pytest.mark.skipif(bool(_missing()), reason=_missing() or "-")
 
 
 def payload_bin():
@@ -107,16 +120,24 @@ def cluster(tmp_path_factory):
         subprocess.run([str(CLUSTER), "down", str(root)], capture_output=True, timeout=60)
 
 
-@pytest.fixture
-def work(tmp_path, cluster):
-    """A submit directory with logs/ (sbatch does not create the --output directory)."""
-    (tmp_path / "logs").mkdir()
-    if PAYLOAD == "chimera":  # the real stages need the tiny data set
-        p = subprocess.run([CHIMERA_BIN, "simulate", "--config", str(SOURCE_DIR / "configs/tiny.yaml")],
-                           cwd=tmp_path, capture_output=True, text=True, timeout=300)
-        if "not implemented yet" in p.stdout + p.stderr:
-            pytest.skip("chimera simulate is not implemented yet")
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    """The tiny data set, simulated once for the module (configs/tiny.yaml: datasets/tiny/*.h5)."""
+    root = tmp_path_factory.mktemp("tiny-data")
+    if PAYLOAD == "chimera":
+        p = subprocess.run([CHIMERA_BIN, "simulate", "--config", str(TINY)], cwd=root,
+                           capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stdout + p.stderr
+    return root / "datasets"
+
+
+@pytest.fixture
+def work(tmp_path, cluster, tiny_data):
+    """A submit directory with logs/ (sbatch does not create the --output directory) and the tiny
+    data set where the config looks for it (relative to the job's working directory)."""
+    (tmp_path / "logs").mkdir()
+    if PAYLOAD == "chimera":
+        (tmp_path / "datasets").symlink_to(tiny_data, target_is_directory=True)
     return tmp_path
 
 
@@ -124,15 +145,20 @@ def work(tmp_path, cluster):
 # the templates' #SBATCH defaults (8 tasks and 8 GPUs per node) the way a user would.
 TEST_SBATCH = ["--nodes=1", "--ntasks=2", "--ntasks-per-node=2", "--gpus-per-node=0",
                "--cpus-per-task=1"]
+# Minutes. More than the 2 minutes of the templates' --signal=B:USR1@120 lead (see the docstring).
+TIME_LIMIT = "5"
 
 
-def submit(cluster, work, script, *args, sbatch=(), env=None, time_limit="2"):
+def job_env(cluster, payload=None, **extra):
+    return {**cluster.env, "CHIMERA_BIN": payload or payload_bin(), "CHIMERA_TIME_MARGIN_S": "60",
+            "CHIMERA_FAKE_STEP_S": "0.2", **extra}
+
+
+def submit(cluster, work, script, *args, sbatch=(), env=None, time_limit=TIME_LIMIT):
     cmd = ["sbatch", "--parsable", *TEST_SBATCH, f"--time={time_limit}", f"--chdir={work}",
            f"--output={work}/logs/%x-%j.out", *sbatch, str(SLURM_DIR / script),
-           "--config", str(SOURCE_DIR / "configs/tiny.yaml"), *args]
-    full_env = dict(cluster.env, CHIMERA_BIN=payload_bin(), CHIMERA_TIME_MARGIN_S="60",
-                    CHIMERA_FAKE_STEP_S="0.2", **(env or {}))
-    out = cluster.run(*cmd, env=full_env).stdout.strip()
+           "--config", str(TINY), *args]
+    out = cluster.run(*cmd, env=job_env(cluster, **(env or {}))).stdout.strip()
     return out.split(";")[0]
 
 
@@ -141,23 +167,37 @@ def batch_log(work, job_id):
     return log.read_text()
 
 
+def rank_log(work, job_id, rank, name="chimera-teacher"):
+    return (work / "logs" / f"{name}-{job_id}" / f"rank-{rank}.log").read_text()
+
+
 def events(out_dir):
     """The stand-in's event log as a list of dicts: key=value words, bare words map to ""."""
     return [dict(w.partition("=")[::2] for w in line.split())
             for line in (out_dir / "events.log").read_text().splitlines()]
 
 
-def checkpoint_step(out_dir):
+def has_checkpoint(out_dir):
+    return (out_dir / ("checkpoints/latest" if PAYLOAD == "chimera" else "latest")).exists()
+
+
+def checkpoint_info(out_dir):
+    """The latest checkpoint's manifest (`chimera checkpoint info RUN --json`)."""
+    info = subprocess.run([CHIMERA_BIN, "checkpoint", "info", str(out_dir), "--json"],
+                          capture_output=True, text=True)
+    assert info.returncode == 0, f"no valid checkpoint in {out_dir}: {info.stdout}{info.stderr}"
+    return json.loads(info.stdout)
+
+
+def checkpoint_step(out_dir, payload=None):
+    if (payload or PAYLOAD) == "chimera":
+        return checkpoint_info(out_dir)["step"]
     latest = out_dir / "latest"
     assert latest.exists(), f"no checkpoint pointer {latest}"
-    if PAYLOAD == "chimera":
-        info = subprocess.run([CHIMERA_BIN, "checkpoint", "info", str(latest), "--json"],
-                              capture_output=True, text=True, check=True)
-        return int(re.search(r'"step"\s*:\s*(\d+)', info.stdout).group(1))
     return int((out_dir / latest.read_text().strip() / "state").read_text())
 
 
-def wait_for(predicate, timeout=30, what="condition"):
+def wait_for(predicate, timeout=60, what="condition"):
     deadline = time.time() + timeout
     while time.time() < deadline:
         if predicate():
@@ -174,7 +214,7 @@ def test_cluster_runs_a_two_task_step(cluster):
 
 
 @pytest.mark.parametrize("script", ["train-teacher.sbatch", "build-cache.sbatch", "distill.sbatch"])
-def test_templates_pass_sbatch_test_only(cluster, work, script):
+def test_templates_pass_sbatch_test_only(cluster, script):
     # With their own #SBATCH defaults (8 GPUs) the templates do not fit the test node, which
     # sbatch --test-only must say; with the test node's sizes they validate.
     p = cluster.run("sbatch", "--test-only", *TEST_SBATCH, "--time=5", str(SLURM_DIR / script),
@@ -188,45 +228,57 @@ def test_templates_pass_sbatch_test_only(cluster, work, script):
 def test_two_task_job_completes_with_checkpoint(cluster, work):
     out = work / "run-teacher"
     job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}", "train.steps=10")
-    rec = cluster.wait(job)
+    rec = cluster.wait(job, timeout=120)
     log = batch_log(work, job)
     assert rec["JobState"] == "COMPLETED", f"{rec}\n{log}"
-    assert rec["ExitCode"] == "0:0"
+    assert rec["ExitCode"] == "0:0" and rec["Restarts"] == "0", f"{rec}\n{log}"
     assert checkpoint_step(out) == 10
     # The allocation and the resolved world are printed at start, per job and per rank.
     assert "tasks 2 (per node 2)" in log and "nodes 1 [localhost]" in log
-    # The --time budget (2 min, minus the 60 s margin) reached Chimera as train.max_minutes.
+    # The --time budget (5 min, minus the 60 s margin) reached Chimera as train.max_minutes.
     minutes = float(re.search(r"train\.max_minutes=([\d.]+)", log).group(1))
-    assert 0.5 <= minutes <= 1.0, log
-    rank_logs = work / "logs" / f"chimera-teacher-{job}"
+    assert 3.0 <= minutes <= 4.0, log
     for r in (0, 1):
-        text = (rank_logs / f"rank-{r}.log").read_text()
+        text = rank_log(work, job, r)
         assert f"launcher=srun host=" in text and f"rank={r}/2 local_rank={r}/2" in text, text
-    if PAYLOAD == "standin":
+    if PAYLOAD == "chimera":
+        assert checkpoint_info(out)["world_size"] == 2
+        assert f"max_minutes: {minutes:g}" in rank_log(work, job, 0)  # the resolved config
+        assert "[teacher] finished 10 steps" in rank_log(work, job, 0)
+    else:
         ev = events(out)
         assert {e["rank"] for e in ev if "done" in e} == {"0", "1"}
         assert all(e["world"] == "2" for e in ev if "start" in e)
         assert {e["max_minutes"] for e in ev if "start" in e} == {f"{minutes:.2f}"}
 
 
-@pytest.mark.parametrize("how", ["--batch", "--full"])
-def test_preemption_checkpoints_requeues_and_resumes(cluster, work, how):
-    out = work / "run-teacher"
-    steps = 40 if PAYLOAD == "standin" else 400  # long enough to be signalled mid-run
-    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}", f"train.steps={steps}",
-                 time_limit="5")
-    wait_for(lambda: (out / "latest").exists(), what="a first checkpoint")
-    # What SLURM does 120 s before --time (--signal=B:USR1@120), or a preempting admin: --batch
-    # signals the batch shell only (it forwards to the step); --full also each task directly.
-    cluster.run("scancel", "--signal=USR1", how, job)
-    rec = cluster.wait(job, timeout=90)
+def check_preempted_and_resumed(work, job, out, steps, rec, name="chimera-teacher"):
+    """Checkpointed on the signal (exit 75), requeued once, resumed from that checkpoint, finished."""
     log = batch_log(work, job)
-    assert rec["JobState"] == "COMPLETED", f"{rec}\n{log}"
-    assert int(rec["Restarts"]) == 1, rec
+    assert rec["JobState"] == "COMPLETED" and rec["ExitCode"] == "0:0", f"{rec}\n{log}"
+    assert int(rec["Restarts"]) == 1, f"{rec}\n{log}"
     assert f"step exited {REQUEUE_CODE}" in log and "requeueing job" in log, log
-    assert "restart 1" in log
+    assert "restart 1" in log and "step exited 0" in log, log
     assert checkpoint_step(out) == steps
-    if PAYLOAD == "standin":
+    if PAYLOAD == "chimera":
+        rank0 = rank_log(work, job, 0, name)
+        first, sep, second = rank0.partition("stopped with a checkpoint")
+        assert sep, rank0
+        # The step the first run stopped at is the last one it logged (log_every: 1)...
+        stopped_at = int(re.findall(r"\] step (\d+)/%d " % steps, first)[-1])
+        assert 0 < stopped_at < steps, rank0
+        # ... and the requeued run started from exactly that checkpoint.
+        resumed = re.search(r"\] resumed from (\S+) at step (\d+)", second)
+        assert resumed, rank0
+        assert int(resumed.group(2)) == stopped_at
+        assert resumed.group(1).endswith(f"step-{stopped_at:06d}"), resumed.group(0)
+        assert re.search(r"\] step %d/%d " % (stopped_at + 1, steps), second), second
+        assert f"finished {steps} steps" in second, second
+        for r in (0, 1):  # every rank got the signal, none died of it
+            text = rank_log(work, job, r, name)
+            assert "SIGUSR1: stop requested" in text, text
+            assert "restart=1" in text, text
+    else:
         ev = events(out)
         signal_ckpt = [e for e in ev if e.get("reason") == "signal"]
         assert {e["rank"] for e in signal_ckpt} == {"0", "1"}, ev
@@ -237,19 +289,41 @@ def test_preemption_checkpoints_requeues_and_resumes(cluster, work, how):
         assert {e["rank"] for e in restarts} == {"0", "1"}
         assert all(e["step"] == str(stopped_at) and e["resume"] == "auto" for e in restarts), restarts
         assert {e["rank"] for e in ev if "done" in e} == {"0", "1"}
+    return stopped_at
 
 
-def test_mpirun_inside_the_allocation(cluster, work):
+# Long enough to be signalled mid-run after the first checkpoint (step 5), short enough to finish.
+PREEMPT_STEPS = 40
+
+
+@pytest.mark.parametrize("how", ["--batch", "--full"])
+def test_preemption_checkpoints_requeues_and_resumes(cluster, work, how):
     out = work / "run-teacher"
-    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}", "train.steps=10",
-                 env={"CHIMERA_LAUNCHER": "mpirun"})
-    rec = cluster.wait(job)
+    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}",
+                 f"train.steps={PREEMPT_STEPS}")
+    wait_for(lambda: has_checkpoint(out), what="a first checkpoint")
+    # What SLURM does 120 s before --time (--signal=B:USR1@120), or a preempting admin: --batch
+    # signals the batch shell only (it forwards to the step); --full also srun and each task
+    # directly (so every rank gets it two or three times).
+    cluster.run("scancel", "--signal=USR1", how, job)
+    rec = cluster.wait(job, timeout=150)
+    check_preempted_and_resumed(work, job, out, PREEMPT_STEPS, rec)
+
+
+def test_mpirun_inside_the_allocation_preempted_and_requeued(cluster, work):
+    # The same with `mpirun` as the launcher (it reads hosts and slots from SLURM), through a
+    # requeue: the restarted job runs mpirun again in the new allocation.
+    out = work / "run-teacher"
+    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}",
+                 f"train.steps={PREEMPT_STEPS}", env={"CHIMERA_LAUNCHER": "mpirun"})
+    wait_for(lambda: has_checkpoint(out), what="a first checkpoint")
+    cluster.run("scancel", "--signal=USR1", "--batch", job)
+    rec = cluster.wait(job, timeout=150)
+    check_preempted_and_resumed(work, job, out, PREEMPT_STEPS, rec)
     log = batch_log(work, job)
-    assert rec["JobState"] == "COMPLETED", f"{rec}\n{log}"
-    assert checkpoint_step(out) == 10
-    rank_logs = work / "logs" / f"chimera-teacher-{job}"
+    assert log.count("launch/mpirun.sh --np 2 --ppn 2") == 2, log
     for r in (0, 1):
-        assert f"launcher=mpirun host=" in (rank_logs / f"rank-{r}.log").read_text()
+        assert rank_log(work, job, r).count("launcher=mpirun host=") == 2
 
 
 def test_wrong_world_size_is_refused(cluster, work):
@@ -261,28 +335,42 @@ def test_wrong_world_size_is_refused(cluster, work):
     log = batch_log(work, job)
     assert rec["JobState"] == "FAILED" and rec["ExitCode"] == "2:0", f"{rec}\n{log}"
     assert "refusing layout" in log and "world size 1 (srun) != 2" in log, log
-    assert not (out / "latest").exists()
+    assert not (out / "checkpoints").exists() and not (out / "latest").exists()
+
+
+def build_cache_implemented(work):
+    if PAYLOAD != "chimera":
+        return False
+    p = subprocess.run([CHIMERA_BIN, "build-cache", "--config", str(TINY),
+                        f"distill.teacher_checkpoint={work}/no-such-teacher", f"cache.out={work}/no-cache"],
+                       cwd=work, capture_output=True, text=True, timeout=120)
+    return "not implemented yet" not in p.stdout + p.stderr
 
 
 def test_pipeline_chains_the_three_stages(cluster, work):
+    # The real three stages once `chimera build-cache` exists; the stand-in until then.
+    payload = "chimera" if build_cache_implemented(work) else "standin"
     run = work / "pipe"
-    p = cluster.run(SLURM_DIR / "pipeline.sh", "--config", SOURCE_DIR / "configs/tiny.yaml",
-                    "--run-dir", run, "--sbatch", " ".join([*TEST_SBATCH, "--time=2",
+    p = cluster.run(SLURM_DIR / "pipeline.sh", "--config", TINY,
+                    "--run-dir", run, "--sbatch", " ".join([*TEST_SBATCH, f"--time={TIME_LIMIT}",
                                                              f"--output={work}/logs/%x-%j.out"]),
                     "--", "train.steps=5",
-                    env=dict(cluster.env, CHIMERA_BIN=payload_bin(), CHIMERA_TIME_MARGIN_S="60",
-                             CHIMERA_FAKE_STEP_S="0.1"), cwd=work)
+                    env=job_env(cluster, CHIMERA_BIN if payload == "chimera" else str(STANDIN),
+                                CHIMERA_FAKE_STEP_S="0.1"), cwd=work)
     ids = dict(kv.split("=") for kv in p.stdout.split())
     assert cluster.job(ids["cache"])["Dependency"].startswith(f"afterok:{ids['teacher']}")
     assert cluster.job(ids["student"])["Dependency"].startswith(f"afterok:{ids['cache']}")
     for stage in ("teacher", "cache", "student"):
-        rec = cluster.wait(ids[stage], timeout=60)
+        rec = cluster.wait(ids[stage], timeout=150)
         assert rec["JobState"] == "COMPLETED", f"{stage}: {rec}\n{batch_log(work, ids[stage])}"
-    assert checkpoint_step(run / "teacher") == 5
+    assert checkpoint_step(run / "teacher", payload) == 5
     log = batch_log(work, ids["student"])
     assert f"distill.teacher_checkpoint={run}/teacher" in log
     assert f"distill.cache={run}/cache" in log
-    if PAYLOAD == "standin":
+    if payload == "chimera":
+        assert checkpoint_step(run / "student", payload) == 5
+        assert (run / "cache").is_dir() and any((run / "cache").iterdir())
+    else:
         def t(stage, what):
             return [float(e["t"]) for e in events(run / stage) if what in e]
         assert max(t("teacher", "done")) < min(t("cache", "start"))
@@ -291,13 +379,20 @@ def test_pipeline_chains_the_three_stages(cluster, work):
 
 def test_plain_scancel_checkpoints_but_does_not_requeue(cluster, work):
     out = work / "run-teacher"
-    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}", "train.steps=100",
-                 time_limit="5")
-    wait_for(lambda: (out / "latest").exists(), what="a first checkpoint")
-    cluster.run("scancel", job)  # SIGTERM to the batch shell and every task
+    steps = 400  # cancelled long before the end
+    job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}", f"train.steps={steps}")
+    wait_for(lambda: has_checkpoint(out), what="a first checkpoint")
+    # SIGTERM to the batch shell, srun and every task; srun forwards its own SIGTERM too, so each
+    # rank gets two: the second must not kill it before the checkpoint is written.
+    cluster.run("scancel", job)
     wait_for(lambda: "step exited" in batch_log(work, job), what="the step to end")
     rec = cluster.wait(job, states=("CANCELLED",))
     log = batch_log(work, job)
     assert rec["JobState"] == "CANCELLED" and rec["Restarts"] == "0", f"{rec}\n{log}"
     assert f"step exited {REQUEUE_CODE}" in log and "not requeueing" in log, log
-    assert 0 < checkpoint_step(out) < 100
+    assert 0 < checkpoint_step(out) < steps
+    if PAYLOAD == "chimera":
+        for r in (0, 1):
+            text = rank_log(work, job, r)
+            assert "SIGTERM: stop requested" in text and "third time" not in text, text
+        assert "stopped with a checkpoint" in rank_log(work, job, 0)

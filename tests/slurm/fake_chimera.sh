@@ -17,6 +17,11 @@
 # srun and mpirun signal every process of a rank, so the helpers this script forks (sleep, $(...)
 # subshells) may die of SIGUSR1: none of them may take the script down with it under set -e.
 set -euo pipefail
+# launch/rank.sh starts its command with SIGUSR1 ignored (Chimera catches it itself); bash cannot
+# trap a signal that was ignored on entry, so start again with the default disposition.
+if [ -z "${FAKE_CHIMERA_SIGNALS_RESET:-}" ]; then
+  FAKE_CHIMERA_SIGNALS_RESET=1 exec env --default-signal=USR1 "$0" "$@"
+fi
 
 stage=${1:?usage: fake_chimera.sh STAGE [--config FILE] [key=value...]}
 shift

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# One GPU-node session in one command: build, run the test suite (the *_CUDA tests run
+# there), then the benchmarks with the PyTorch-eager reference, everything logged to OUT.
+#   bench/gpu_run.sh OUT [STEP...]      STEP: build tests bench:<case> (default: build tests)
+# A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
+# BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
+# binary can be given as CHIMERA_BIN to skip the build.
+set -uo pipefail
+cd "$(dirname "$0")/.." || exit 1
+out=${1:?usage: bench/gpu_run.sh OUT [STEP...]}
+shift
+mkdir -p "$out"
+steps=("$@")
+[ ${#steps[@]} -eq 0 ] && steps=(build tests)
+build_dir=${BUILD_DIR:-/tmp/chimera-gpu}
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 NCCL_NVLS_ENABLE=0
+# shellcheck disable=SC1091  # the bundle script is ours, sourced for its exports
+[ -d .bundle ] && source scripts/offline_prefix.sh .bundle /tmp/chimera-prefix >/dev/null
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/device.txt"
+summary=()
+for step in "${steps[@]}"; do
+  t0=$(date +%s)
+  case "$step" in
+    build)
+      cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >"$out/configure.log" 2>&1 &&
+        cmake --build "$build_dir" -j "$(nproc)" >"$out/build.log" 2>&1
+      rc=$?
+      [ $rc -ne 0 ] && grep -m5 -A10 "error" "$out/build.log" "$out/configure.log" | head -60 ;;
+    tests)
+      ctest --test-dir "$build_dir" -j 8 --timeout 240 --output-on-failure >"$out/ctest.log" 2>&1
+      rc=$?
+      grep -E "tests passed|\(Failed\)|\(Timeout\)|_CUDA" "$out/ctest.log" | tail -25 ;;
+    bench:*)
+      name=${step#bench:}
+      # shellcheck disable=SC2086  # BENCH_ARGS is a list of key=value overrides on purpose
+      "${CHIMERA_BIN:-$build_dir/chimera}" bench "$name" --json ${BENCH_ARGS:-} >"$out/bench-$name.json" 2>"$out/bench-$name.log"
+      rc=$?
+      tail -5 "$out/bench-$name.log" ;;
+    *) echo "gpu_run: unknown step $step"; rc=2 ;;
+  esac
+  summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")
+done
+printf '%s\n' "${summary[@]}"
