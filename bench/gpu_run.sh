@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # One GPU-node session in one command: build, run the test suite (the *_CUDA tests run
 # there), then the benchmarks with the PyTorch-eager reference, everything logged to OUT.
-#   bench/gpu_run.sh OUT [STEP...]      STEP: build tests bench:<case> (default: build tests)
+#   bench/gpu_run.sh OUT [STEP...]   (default STEPs: build tests)
+# STEP: build | tests | pack (the chimera binary as OUT/chimera.tar.gz, to reuse on the same
+# node) | "bench:<case> [flags...]" (e.g. "bench:student-step --reference --repeats 5").
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
 # BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
 # binary can be given as CHIMERA_BIN to skip the build.
@@ -27,15 +29,19 @@ for step in "${steps[@]}"; do
       rc=$?
       [ $rc -ne 0 ] && grep -m5 -A10 "error" "$out/build.log" "$out/configure.log" | head -60 ;;
     tests)
-      ctest --test-dir "$build_dir" -j 8 --timeout 240 --output-on-failure >"$out/ctest.log" 2>&1
+      timeout "${TESTS_TIMEOUT_S:-900}" ctest --test-dir "$build_dir" -j 8 --timeout 240 --output-on-failure >"$out/ctest.log" 2>&1
       rc=$?
       grep -E "tests passed|\(Failed\)|\(Timeout\)|_CUDA" "$out/ctest.log" | tail -25 ;;
+    pack)
+      tar -czf "$out/chimera.tar.gz" -C "$build_dir" chimera
+      rc=$? ;;
     bench:*)
-      name=${step#bench:}
-      # shellcheck disable=SC2086  # BENCH_ARGS is a list of key=value overrides on purpose
-      "${CHIMERA_BIN:-$build_dir/chimera}" bench "$name" --json ${BENCH_ARGS:-} >"$out/bench-$name.json" 2>"$out/bench-$name.log"
+      read -ra words <<<"${step#bench:}"
+      name=${words[0]}
+      timeout "${BENCH_TIMEOUT_S:-240}" "${CHIMERA_BIN:-$build_dir/chimera}" bench "${words[@]}" --json \
+        >"$out/bench-$name.json" 2>"$out/bench-$name.log"
       rc=$?
-      tail -5 "$out/bench-$name.log" ;;
+      tail -4 "$out/bench-$name.log" ;;
     *) echo "gpu_run: unknown step $step"; rc=2 ;;
   esac
   summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")

@@ -25,6 +25,12 @@ model:
     layers: 1
     heads: 2
     gru_layers: 2
+    # the other memory kinds (model.student.kind), shrunk alike
+    gru: {hidden: 64}
+    lru: {state: 32, readout: 64}
+    xlstm: {heads: 2, head_dim: 32, readout_queries: 4}
+    moog: {tokens: 8, dim: 48, heads: 2}
+    ema: {slots: 4, dim: 96}
   teacher:
     tokens: 4
     dim: 64

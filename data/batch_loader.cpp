@@ -6,10 +6,29 @@
 
 namespace chimera::data {
 
+Batch pin_batch(Batch b) {
+  auto pin = [](torch::Tensor& t) {
+    if (t.defined() && !t.is_pinned()) t = t.pin_memory();
+  };
+  pin(b.rgb);
+  pin(b.odometry);
+  pin(b.poses);
+  for (auto& q : b.queries) {
+    pin(q.images);
+    pin(q.translation);
+    pin(q.rotation);
+    pin(q.is_alt);
+    pin(q.valid);
+    pin(q.frame_index);
+  }
+  return b;
+}
+
 BatchLoader::BatchLoader(std::shared_ptr<EpisodeDataset> dataset, SamplerOptions sampler, BatchOptions batch,
                          LoaderOptions loader, SamplerState start)
     : sampler_(sampler), builder_(std::move(dataset), batch), options_(loader), start_(start) {
   TORCH_CHECK(options_.threads >= 1 && options_.prefetch >= 1, "BatchLoader: threads and prefetch must be >= 1");
+  TORCH_CHECK(!options_.pin_memory || torch::cuda::is_available(), "BatchLoader: pin_memory needs a CUDA device");
   sampler_.batch(start_);  // validates the start state
   for (int64_t t = 0; t < options_.threads; ++t) workers_.emplace_back([this] { work(); });
 }
@@ -37,6 +56,7 @@ void BatchLoader::work() {
       // Not rank-dependent: see BatchBuilder (one rank or many draw the same global batch).
       const uint64_t seed = mix_seed(options_.seed, static_cast<uint64_t>(s.epoch), static_cast<uint64_t>(s.step));
       Batch b = builder_.build(sampler_.batch(s), seed);
+      if (options_.pin_memory) b = pin_batch(std::move(b));
       std::lock_guard<std::mutex> lock(mutex_);
       ready_.emplace(k, std::move(b));
     } catch (...) {

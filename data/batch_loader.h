@@ -25,7 +25,13 @@ struct LoaderOptions {
   int64_t threads = 2;
   int64_t prefetch = 4;
   uint64_t seed = 0;  // batch randomness (T, windows, queries)
+  // Copy every batch tensor into page-locked (pinned) host memory in the worker threads, so
+  // the training loop's `.to(cuda, non_blocking=true)` copies are asynchronous. Needs CUDA.
+  bool pin_memory = false;
 };
+
+// The batch with every tensor in pinned host memory (the loader's workers call it).
+Batch pin_batch(Batch batch);
 
 class BatchLoader {
  public:

@@ -4,6 +4,15 @@
 
 namespace chimera::models {
 
+StudentMemoryShape KinaemaImpl::shape_of(const KinaemaOptions& o) {
+  StudentMemoryShape s;
+  s.state = {o.slots, o.dim};
+  s.values = o.slots * o.dim;
+  s.tokens = s.slots = o.slots;
+  s.token_dim = s.slot_dim = o.dim;
+  return s;
+}
+
 KinaemaImpl::KinaemaImpl(const KinaemaOptions& o) : options(o) {
   TORCH_CHECK(o.obs_dim > 0 && o.slots > 0 && o.dim > 0 && o.layers > 0 && o.gru_layers > 0,
               "Kinaema: obs_dim, slots, dim, layers, gru_layers must be > 0");
@@ -19,6 +28,7 @@ KinaemaImpl::KinaemaImpl(const KinaemaOptions& o) : options(o) {
   }
   norm_ = register_module("norm", make_layer_norm(o.dim));
   gate_ = register_module("gate", GruGate(GruGateOptions{o.dim, o.gru_layers}));
+  shape_ = shape_of(o);
 }
 
 torch::Tensor KinaemaImpl::init_memory(int64_t batch) const {

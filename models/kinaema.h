@@ -4,35 +4,28 @@
 //   M~      = norm(blocks(M^c))                             (pre-LN self-attention over the B slots)
 //   M_{t,b} = gate(input = M~_b, hidden = M_{t-1,b})       (stack of GRU cells shared by all slots)
 // Parameters: memory0 (S, E) = M_0, slot_embed (S, E) = e_b, correction, blocks.{i}, norm, gate.
-// The update costs O(1) in t: it sees only M_{t-1} and õ_t.
+// The update costs O(1) in t: it sees only M_{t-1} and õ_t. One of the student memories
+// (models/student_memory.h): memory_tokens is the identity.
 #include <torch/torch.h>
 
 #include "models/gru_gate.h"
+#include "models/kinaema_options.h"
+#include "models/student_memory.h"
 #include "models/transformer_block.h"
 
 namespace chimera::models {
 
-struct KinaemaOptions {
-  int64_t obs_dim = 4160;
-  int64_t slots = 20;  // B
-  int64_t dim = 3072;  // E
-  int64_t layers = 3;
-  int64_t heads = 24;
-  double mlp_ratio = 4.0;
-  int64_t gru_layers = 3;
-};
-
-class KinaemaImpl : public torch::nn::Module {
+class KinaemaImpl : public StudentMemoryImpl {
  public:
   explicit KinaemaImpl(const KinaemaOptions& options);
+  static StudentMemoryShape shape_of(const KinaemaOptions& options);
 
   // The learned M_0 for a batch: (B, S, E) (an expanded view; do not write into it).
-  torch::Tensor init_memory(int64_t batch) const;
+  torch::Tensor init_memory(int64_t batch) const override;
   // memory (B, S, E), obs_token (B, obs_dim) -> (B, S, E)
-  torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token);
-  torch::Tensor forward(const torch::Tensor& memory, const torch::Tensor& obs_token) {
-    return update(memory, obs_token);
-  }
+  torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token) override;
+  // The memory itself: (B, S, E) (the decoder splits each slot into E / D tokens).
+  torch::Tensor memory_tokens(const torch::Tensor& memory) override { return memory; }
 
   KinaemaOptions options;
   torch::Tensor memory0_;     // (S, E)

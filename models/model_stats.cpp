@@ -51,6 +51,43 @@ double kinaema_update_flops(const KinaemaOptions& o) {
   return correction + blocks + gate;
 }
 
+double student_memory_update_flops(const StudentMemoryOptions& o) {
+  if (o.kind == "gru") return linear(1, o.obs_dim, 3 * o.gru.hidden) + linear(1, o.gru.hidden, 3 * o.gru.hidden);
+  if (o.kind == "lru") return linear(1, o.obs_dim, 2 * o.lru.state);
+  if (o.kind == "xlstm") {
+    const int64_t h = o.xlstm.heads, hd = o.xlstm.head_dim;
+    return linear(1, o.obs_dim, 2 * h * hd + 2 * h) + 2.0 * d(h) * d(hd) * d(hd);  // projections + f'C + i' v k^T
+  }
+  if (o.kind == "moog") {
+    const auto& g = o.moog;
+    const int64_t obs_tokens = o.obs_patches + 1;
+    const auto hidden = static_cast<int64_t>(d(g.dim) * g.mlp_ratio);
+    const double predict = d(g.layers) * transformer_block_flops(g.dim, g.tokens, g.mlp_ratio);
+    const double observe = linear(o.obs_patches, o.obs_patch_dim, g.dim) + linear(1, o.obs_odom_dim, g.dim);
+    const double correct = linear(g.tokens, g.dim, g.dim) + linear(obs_tokens, g.dim, 2 * g.dim) +
+                           attn_core(g.tokens, obs_tokens, g.dim) + linear(g.tokens, g.dim, g.dim) +
+                           linear(g.tokens, g.dim, hidden) + linear(g.tokens, hidden, g.dim);
+    return predict + observe + correct;
+  }
+  if (o.kind == "ema") return linear(1, o.obs_dim, o.ema.slots * o.ema.dim);
+  return kinaema_update_flops(o);
+}
+
+double student_memory_readout_flops(const StudentMemoryOptions& o) {
+  auto to_tokens = [&](int64_t tokens, int64_t e) {
+    return e % o.token_dim == 0 ? 0.0 : linear(tokens, e, o.token_dim);
+  };
+  if (o.kind == "gru") return to_tokens(1, o.gru.hidden);
+  if (o.kind == "lru") return linear(1, 2 * o.lru.state, o.lru.readout) + to_tokens(1, o.lru.readout);
+  if (o.kind == "xlstm") {
+    const int64_t h = o.xlstm.heads, r = o.xlstm.readout_queries, hd = o.xlstm.head_dim;
+    return 2.0 * d(h) * d(r) * d(hd) * (d(hd) + 1.0) + to_tokens(h * r, hd);  // C q and n^T q
+  }
+  if (o.kind == "moog") return to_tokens(o.moog.tokens, o.moog.dim);
+  if (o.kind == "ema") return to_tokens(o.ema.slots, o.ema.dim);
+  return 0.0;
+}
+
 double history_transformer_flops(const HistoryTransformerOptions& o, int64_t frames) {
   const int64_t tokens = frames + (o.bottleneck ? o.tokens : 0);
   return linear(frames, o.obs_dim, o.dim) + d(o.layers) * transformer_block_flops(o.dim, tokens, o.mlp_ratio);

@@ -13,6 +13,7 @@
 #include "models/mim_head.h"
 #include "models/observation_encoder.h"
 #include "models/pose_decoder.h"
+#include "models/student_memory.h"
 #include "models/vit.h"
 
 namespace chimera::models {
@@ -35,6 +36,10 @@ double vit_flops(const ViTOptions& options);
 double observation_encoder_flops(const ObservationEncoderOptions& options);
 // One memory update M_{t-1}, õ_t -> M_t (observation encoding excluded).
 double kinaema_update_flops(const KinaemaOptions& options);
+// One memory update of any student memory kind (observation encoding excluded).
+double student_memory_update_flops(const StudentMemoryOptions& options);
+// Turning one memory state into the decoder's tokens (memory_tokens; 0 for Kinaema).
+double student_memory_readout_flops(const StudentMemoryOptions& options);
 // One forward of the (LB)HT over a prefix of T frames (observation encoding excluded).
 double history_transformer_flops(const HistoryTransformerOptions& options, int64_t frames);
 // `queries` goal images decoded from one memory of `memory_tokens` tokens of width memory_dim

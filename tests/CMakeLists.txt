@@ -33,6 +33,7 @@ chimera_add_test_folder(checkpoints DEPS chimera_checkpoints)
 chimera_add_test_folder(monitoring DEPS chimera_monitoring)
 chimera_add_test_folder(launch DEPS chimera_launch)
 chimera_add_test_folder(trainer DEPS chimera_trainer)
+chimera_add_test_folder(cache DEPS chimera_trainer)
 
 # chimera_add_mpi_test(<name> NP <n> TARGET <gtest exe> [FILTER <gtest filter>]):
 # runs the given GoogleTest binary on n ranks under a real mpirun.
@@ -54,9 +55,7 @@ foreach(py ${py_tests})
   add_test(NAME py.${stem} COMMAND ${Python3_EXECUTABLE} -m pytest -q -x -p no:cacheprovider ${py})
   set_tests_properties(py.${stem} PROPERTIES TIMEOUT 900
     ENVIRONMENT "CHIMERA_BIN=$<TARGET_FILE:chimera>;CHIMERA_SOURCE_DIR=${PROJECT_SOURCE_DIR};${CHIMERA_MPI_ENV}")
-  # The one-node SLURM tests time signals and requeues: run them alone, not
-  # beside other tests competing for the two cores.
-  if(stem MATCHES "^test_slurm_")
-    set_tests_properties(py.${stem} PROPERTIES RUN_SERIAL TRUE)
-  endif()
+  # The one-node SLURM tests (test_slurm_jobs.py) run by default beside the others: they skip,
+  # saying why, without slurmctld/slurmd/munge or root, and no longer depend on the machine
+  # being idle (see the docstring there).
 endforeach()

@@ -2,8 +2,12 @@
 
 #include <torch/torch.h>
 
+#include <iostream>
+
+#include "launch/world.h"
 #include "models/losses.h"
 #include "trainer/autocast.h"
+#include "trainer/cache/cached_teacher_targets.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
@@ -27,9 +31,78 @@ std::vector<int64_t> detach_points(const std::vector<int64_t>& ends, int64_t bpt
 
 }  // namespace
 
+std::vector<int64_t> segment_ends(const data::Batch& batch) {
+  std::vector<int64_t> ends;
+  for (const auto& q : batch.queries) ends.push_back(q.step + 1);
+  return ends;
+}
+
+StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
+                        const torch::Tensor& targets) {
+  const config::Config& config = *ctx.config;
+  const torch::Device device = ctx.device;
+  auto& student = ctx.student;
+  const bool distill = targets.defined();
+  const auto images = batch.rgb.to(device, /*non_blocking=*/true);
+  const auto odometry = batch.odometry.to(device, true);
+  const int64_t batch_size = images.size(0);
+
+  // Loss sums stay on the device: no host synchronisation inside the rollout (read at log time).
+  const auto sum_opts = torch::TensorOptions().dtype(torch::kFloat32).device(device);
+  torch::Tensor rpe_sum = torch::zeros({}, sum_opts), dist_sum = torch::zeros({}, sum_opts);
+  torch::Tensor memory = student->init_memory(batch_size);
+  torch::Tensor pending;  // loss of the piece of rollout since the last detach
+  size_t next_end = 0;
+  int64_t piece_start = 0;
+  const auto points = detach_points(ends, config.distill.bptt);
+  for (size_t p = 0; p < points.size(); ++p) {
+    const int64_t piece_end = points[p];
+    AutocastGuard autocast(device, config.train.bf16);
+    const auto obs = student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
+                                            odometry.narrow(1, piece_start, piece_end - piece_start));
+    for (int64_t t = piece_start; t < piece_end; ++t) {
+      memory = student->update(memory, obs.select(1, t - piece_start));
+      if (next_end < ends.size() && t + 1 == ends[next_end]) {
+        const data::QuerySet& q = batch.queries[next_end];
+        const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
+        const auto pose = student->decode(memory, q.images.to(device, true)).to(torch::kFloat32);
+        const auto rpe = global_mean_scale(q.valid, *ctx.comm) * models::rpe_loss(pose, target, q.valid.to(device, true));
+        auto loss = rpe;
+        rpe_sum = rpe_sum + rpe.detach();
+        if (distill) {
+          const auto dist = models::distillation_loss(student->distill_memory(memory).to(torch::kFloat32),
+                                                      targets[next_end]);
+          loss = loss + ctx.weight * dist;
+          dist_sum = dist_sum + dist.detach();
+        }
+        pending = pending.defined() ? pending + loss : loss;
+        ++next_end;
+      }
+    }
+    const bool last = p + 1 == points.size();
+    if (pending.defined()) {
+      // Only the last backward of the step all-reduces (the others accumulate).
+      std::optional<GradReducer::NoSyncGuard> no_sync;
+      if (!last && ctx.reducer) no_sync.emplace(*ctx.reducer);
+      pending.backward();
+      pending = torch::Tensor();
+    }
+    memory = memory.detach();
+    piece_start = piece_end;
+  }
+
+  StepOutput out;
+  out.loss = (rpe_sum + ctx.weight * dist_sum).detach();
+  out.components = {{"rpe", rpe_sum}};
+  if (distill) out.components["dist"] = dist_sum;
+  out.sequences = batch_size;
+  out.frames = batch_size * batch.length;
+  return out;
+}
+
 int run_distillation(const config::Config& config, const StageOptions& options) {
   const std::filesystem::path run_dir = config.distill.out;
-  const double weight = config.distill.weight;
+  const double weight = effective_distill_weight(config);  // 0 for memories without a teacher-shaped slot bank
   auto dataset = open_split(config, "train");
   torch::manual_seed(static_cast<uint64_t>(config.train.seed));  // same initial weights on every run
   auto student = make_student(config);
@@ -37,16 +110,20 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   student->to(device);
 
   std::unique_ptr<TeacherTargets> teacher;
+  cache::CachedTeacherTargets* cached = nullptr;
   if (weight > 0) {
-    if (config.distill.teacher != "live") {
-      throw std::invalid_argument("distill.teacher=cache: the teacher-target cache has not landed yet; "
-                                  "use distill.teacher=live");
+    if (config.distill.teacher == "cache") {
+      auto source = std::make_unique<cache::CachedTeacherTargets>(config, *dataset, launch::World::get().is_rank0());
+      cached = source.get();
+      teacher = std::move(source);
+    } else {
+      teacher = std::make_unique<LiveTeacherTargets>(config.distill.teacher_checkpoint, device, config.train.bf16);
     }
-    teacher = std::make_unique<LiveTeacherTargets>(config.distill.teacher_checkpoint, device, config.train.bf16);
   }
 
   SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps};
   TrainingSession session(config, setup, *student, "student");
+  if (cached) cached->set_metrics(session.metrics());
   prepare_run_dir(config, run_dir, options.print_config);
 
   const data::SamplerState start = resume_with_sampler(session);
@@ -64,68 +141,42 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
                                                     session.world_size()),
                            batch_options, loader_options(config), start);
 
+  // One batch of look-ahead, so the cache reads the next batch's targets while
+  // this step runs. `ahead_state` is where that batch sits in the sampler: it is
+  // what a checkpoint stores (the next batch to train on), exactly as without look-ahead.
+  DistillStepContext ctx{student, &config, device, weight, &session.reducer(), &session.communicator()};
+  std::optional<data::Batch> ahead;
+  data::SamplerState ahead_state = loader.state();
+  double ahead_wait = 0;
+  auto fetch_ahead = [&] {
+    ahead_state = loader.state();
+    ahead = loader.next();
+    ahead_wait = loader.last_data_wait_seconds();
+    if (teacher) teacher->prefetch(*ahead, segment_ends(*ahead));
+  };
   const auto outcome = session.run(
-      [&](int64_t) {
-        const data::Batch batch = loader.next();
-        std::vector<int64_t> ends;
-        for (const auto& q : batch.queries) ends.push_back(q.step + 1);
-        const torch::Tensor targets = teacher ? teacher->targets(batch, ends, device) : torch::Tensor();
-        const auto images = batch.rgb.to(device, /*non_blocking=*/true);
-        const auto odometry = batch.odometry.to(device, true);
-        const int64_t batch_size = images.size(0);
-
-        torch::Tensor rpe_sum = torch::zeros({}, torch::kFloat32), dist_sum = torch::zeros({}, torch::kFloat32);
-        torch::Tensor memory = student->init_memory(batch_size);
-        torch::Tensor pending;  // loss of the piece of rollout since the last detach
-        size_t next_end = 0;
-        int64_t piece_start = 0;
-        const auto points = detach_points(ends, config.distill.bptt);
-        for (size_t p = 0; p < points.size(); ++p) {
-          const int64_t piece_end = points[p];
-          AutocastGuard autocast(device, config.train.bf16);
-          const auto obs = student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
-                                                  odometry.narrow(1, piece_start, piece_end - piece_start));
-          for (int64_t t = piece_start; t < piece_end; ++t) {
-            memory = student->update(memory, obs.select(1, t - piece_start));
-            if (next_end < ends.size() && t + 1 == ends[next_end]) {
-              const data::QuerySet& q = batch.queries[next_end];
-              const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
-              const auto pose = student->decode(memory, q.images.to(device, true)).to(torch::kFloat32);
-              const auto rpe = global_mean_scale(q.valid, session.communicator()) *
-                               models::rpe_loss(pose, target, q.valid.to(device, true));
-              auto loss = rpe;
-              rpe_sum = rpe_sum + rpe.detach().cpu();
-              if (teacher) {
-                const auto dist = models::distillation_loss(memory.to(torch::kFloat32), targets[next_end]);
-                loss = loss + weight * dist;
-                dist_sum = dist_sum + dist.detach().cpu();
-              }
-              pending = pending.defined() ? pending + loss : loss;
-              ++next_end;
-            }
-          }
-          const bool last = p + 1 == points.size();
-          if (pending.defined()) {
-            // Only the last backward of the step all-reduces (the others accumulate).
-            std::optional<GradReducer::NoSyncGuard> no_sync;
-            if (!last) no_sync.emplace(session.reducer());
-            pending.backward();
-            pending = torch::Tensor();
-          }
-          memory = memory.detach();
-          piece_start = piece_end;
+      [&](int64_t step) {
+        double data_wait = 0;
+        if (!ahead) {
+          fetch_ahead();
+          data_wait += ahead_wait;
         }
-
-        StepOutput out;
-        out.loss = (rpe_sum + weight * dist_sum).detach();
-        out.components = {{"rpe", rpe_sum}};
-        if (teacher) out.components["dist"] = dist_sum;
-        out.sequences = batch_size;
-        out.frames = batch_size * batch.length;
-        out.data_wait_s = loader.last_data_wait_seconds();
+        const data::Batch batch = std::move(*ahead);
+        ahead.reset();
+        const std::vector<int64_t> ends = segment_ends(batch);
+        const torch::Tensor targets = teacher ? teacher->targets(batch, ends, device) : torch::Tensor();
+        if (step + 1 < session.budget().total_steps) {
+          fetch_ahead();  // the next batch's frames (loader threads) and targets (cache thread) load meanwhile
+          data_wait += ahead_wait;
+        }
+        StepOutput out = distill_step(ctx, batch, ends, targets);
+        out.data_wait_s = data_wait;
         return out;
       },
-      [&](checkpoints::SaveRequest& request) { save_sampler(loader, request); });
+      [&](checkpoints::SaveRequest& request) { save_sampler(ahead ? ahead_state : loader.state(), request); });
+  if (teacher && session.is_rank0() && !teacher->summary().empty()) {
+    std::cout << "[distill] " << teacher->summary() << "\n";
+  }
   return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
 }
 

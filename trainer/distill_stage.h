@@ -5,12 +5,38 @@
 // every `distill.bptt` steps (0 = the segment length) and each piece of the
 // rollout is back-propagated as soon as it is complete, so activations of only
 // one piece are alive at a time. λ = distill.weight = 0 is the Kinaema baseline
-// (no teacher at all).
+// (no teacher at all). The targets B̃ come from the teacher-target cache
+// (distill.teacher=cache, read ahead by a background thread one batch early)
+// or from a frozen teacher run live (distill.teacher=live).
+#include <vector>
+
+#include "data/batch.h"
+#include "launch/communicator.h"
+#include "models/student_model.h"
 #include "trainer/config/config.h"
 #include "trainer/teacher_stage.h"
+#include "trainer/training_session.h"
 
 namespace chimera::trainer {
 
+class GradReducer;
+
 int run_distillation(const config::Config& config, const StageOptions& options = {});
+
+// The forward and backward of one distillation step (shared with `chimera bench cache`).
+struct DistillStepContext {
+  models::StudentModel student{nullptr};
+  const config::Config* config = nullptr;
+  torch::Device device{torch::kCPU};
+  double weight = 0;                     // λ
+  GradReducer* reducer = nullptr;        // null: no all-reduce to hold back between pieces
+  launch::Communicator* comm = nullptr;  // for the global query normalization
+};
+// ends: the segment ends e_n; targets: (N, B, S, E) on ctx.device, or undefined when λ = 0.
+StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
+                        const torch::Tensor& targets);
+
+// The segment ends of a batch (its query steps + 1).
+std::vector<int64_t> segment_ends(const data::Batch& batch);
 
 }  // namespace chimera::trainer

@@ -1,6 +1,11 @@
 #include "trainer/model_factory.h"
 
+#include <iostream>
+#include <mutex>
 #include <stdexcept>
+
+#include "launch/rank_zero.h"
+#include "models/memories/memory_factory.h"
 
 namespace chimera {
 
@@ -40,19 +45,71 @@ models::PoseDecoderOptions pose_decoder_options(const config::Config& c, int64_t
   return o;
 }
 
-models::StudentModelOptions student_options(const config::Config& c) {
+models::StudentMemoryOptions student_memory_options(const config::Config& c) {
   const auto& s = c.model.student;
+  const auto obs = observation_encoder_options(c);
+  models::StudentMemoryOptions o;
+  o.kind = s.kind;
+  o.obs_dim = obs.out_dim();
+  o.token_dim = c.model.decoder.dim;
+  o.obs_patches = obs.vit.num_patches();
+  o.obs_patch_dim = obs.patch_proj_dim;
+  o.obs_odom_dim = obs.odom_dim;
+  o.slots = s.slots;
+  o.dim = s.dim;
+  o.layers = s.layers;
+  o.heads = s.heads;
+  o.mlp_ratio = s.mlp_ratio;
+  o.gru_layers = s.gru_layers;
+  o.gru.hidden = s.gru.hidden;
+  o.lru.state = s.lru.state;
+  o.lru.readout = s.lru.readout;
+  o.lru.r_min = s.lru.r_min;
+  o.lru.r_max = s.lru.r_max;
+  o.lru.max_phase = s.lru.max_phase;
+  o.xlstm.heads = s.xlstm.heads;
+  o.xlstm.head_dim = s.xlstm.head_dim;
+  o.xlstm.readout_queries = s.xlstm.readout_queries;
+  o.xlstm.exp_forget = s.xlstm.forget_gate == "exp";
+  o.moog.tokens = s.moog.tokens;
+  o.moog.dim = s.moog.dim;
+  o.moog.heads = s.moog.heads;
+  o.moog.layers = s.moog.layers;
+  o.moog.mlp_ratio = s.moog.mlp_ratio;
+  o.ema.slots = s.ema.slots;
+  o.ema.dim = s.ema.dim;
+  return o;
+}
+
+models::StudentModelOptions student_options(const config::Config& c) {
   models::StudentModelOptions o;
   o.obs = observation_encoder_options(c);
-  o.memory.obs_dim = o.obs.out_dim();
-  o.memory.slots = s.slots;
-  o.memory.dim = s.dim;
-  o.memory.layers = s.layers;
-  o.memory.heads = s.heads;
-  o.memory.mlp_ratio = s.mlp_ratio;
-  o.memory.gru_layers = s.gru_layers;
-  o.decoder = pose_decoder_options(c, s.dim, /*mask_token=*/false);
+  o.memory = student_memory_options(c);
+  const models::StudentMemoryShape shape = models::student_memory_shape(o.memory);
+  o.decoder = pose_decoder_options(c, shape.token_dim, /*mask_token=*/false);
+  // The distillation map exists only when L_dist is on and the slots need a width change.
+  if (c.distill.weight > 0 && student_distillable(c)) o.distill_dim = c.model.teacher.dim;
   return o;
+}
+
+bool student_distillable(const config::Config& c) {
+  const models::StudentMemoryShape shape = models::student_memory_shape(student_memory_options(c));
+  return shape.slots > 0 && shape.slots == c.model.teacher.tokens;
+}
+
+double effective_distill_weight(const config::Config& c) {
+  const double weight = c.distill.weight;
+  if (weight <= 0 || student_distillable(c)) return weight;
+  static std::once_flag warned;
+  std::call_once(warned, [&] {
+    launch::rank_zero_only([&] {
+      std::cerr << "[distill] model.student.kind=" << c.model.student.kind
+                << ": its memory has no bank of model.teacher.tokens (" << c.model.teacher.tokens
+                << ") slots to map onto the teacher's bottleneck; training with L_RPE only (distill.weight=" << weight
+                << " ignored)\n";
+    });
+  });
+  return 0.0;
 }
 
 models::TeacherModelOptions teacher_options(const config::Config& c) {
@@ -94,6 +151,19 @@ void prepare_vits(const config::Config& c, std::initializer_list<models::ViTImpl
   }
 }
 }  // namespace
+
+std::string student_display_name(const config::Config& c) {
+  const std::string& kind = c.model.student.kind;
+  const bool distilled = c.distill.weight > 0 && student_distillable(c);
+  if (kind == "kinaema") return distilled ? "Chimera (ours)" : "Kinaema";
+  const std::string name = kind == "moog"    ? "MooG"
+                           : kind == "lru"   ? "LRU"
+                           : kind == "ema"   ? "EMA"
+                           : kind == "xlstm" ? "xLSTM"
+                           : kind == "gru"   ? "GRU"
+                                             : kind;
+  return distilled ? name + " (distilled)" : name;
+}
 
 models::StudentModel make_student(const config::Config& c, bool load_weights) {
   models::StudentModel m(student_options(c));

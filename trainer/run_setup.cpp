@@ -30,6 +30,9 @@ data::LoaderOptions loader_options(const config::Config& config) {
   options.threads = config.data.loader_threads;
   options.prefetch = config.data.prefetch_batches;
   options.seed = static_cast<uint64_t>(config.train.seed);
+  // Batches for a GPU are built into page-locked memory, so `.to(device, non_blocking=true)`
+  // is a real asynchronous DMA that overlaps the host's next launches.
+  options.pin_memory = config.train.device != "cpu" && torch::cuda::is_available();
   return options;
 }
 
@@ -61,6 +64,10 @@ data::SamplerState resume_with_sampler(TrainingSession& session) {
 
 void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request) {
   request.rank_blobs[kSamplerBlob] = loader.state().to_string();
+}
+
+void save_sampler(const data::SamplerState& next, checkpoints::SaveRequest& request) {
+  request.rank_blobs[kSamplerBlob] = next.to_string();
 }
 
 }  // namespace chimera::trainer

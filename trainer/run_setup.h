@@ -31,5 +31,7 @@ data::SamplerState resume_with_sampler(TrainingSession& session);
 
 // Stores this rank's sampler position in a checkpoint, for resume_with_sampler.
 void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request);
+// Same, for a stage that reads ahead: `next` is the position of the next batch it will train on.
+void save_sampler(const data::SamplerState& next, checkpoints::SaveRequest& request);
 
 }  // namespace chimera::trainer

@@ -42,6 +42,13 @@ LiveTeacherTargets::LiveTeacherTargets(const std::string& checkpoint_path, const
   checkpoint_dir_ = dir.string();
 }
 
+LiveTeacherTargets::LiveTeacherTargets(models::TeacherModel teacher, const torch::Device& device, bool bf16)
+    : teacher_(std::move(teacher)), checkpoint_dir_("(in memory)"), bf16_(bf16) {
+  teacher_->to(device);
+  teacher_->eval();
+  for (auto& parameter : teacher_->parameters()) parameter.set_requires_grad(false);
+}
+
 torch::Tensor LiveTeacherTargets::targets(const data::Batch& batch, const std::vector<int64_t>& ends,
                                           const torch::Device& device) {
   torch::NoGradGuard no_grad;

@@ -21,6 +21,11 @@ class TeacherTargets {
   // -> (N, B, S, E) float32 on `device`, no grad.
   virtual torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
                                 const torch::Device& device) = 0;
+  // Announces the batch that comes after the current one, so a source that can
+  // read ahead (the cache) does it while the current step runs. Default: nothing.
+  virtual void prefetch(const data::Batch& /*next*/, const std::vector<int64_t>& /*ends*/) {}
+  // One line about what the source did (e.g. cache reads), printed at the end; "" = nothing.
+  virtual std::string summary() const { return ""; }
 };
 
 // Runs a frozen teacher (eval mode, no grad) on every prefix o_1..o_{e_n} of the batch.
@@ -32,6 +37,8 @@ class LiveTeacherTargets : public TeacherTargets {
   // latest valid checkpoint is used); its architecture comes from the config stored
   // in that checkpoint.
   LiveTeacherTargets(const std::string& checkpoint, const torch::Device& device, bool bf16);
+  // A teacher already in memory (benchmarks, tests): moved to `device`, frozen.
+  LiveTeacherTargets(models::TeacherModel teacher, const torch::Device& device, bool bf16);
 
   torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
                         const torch::Device& device) override;

@@ -96,11 +96,23 @@ TrainingSession::~TrainingSession() = default;
 
 int TrainingSession::rank() const { return comm_->rank(); }
 int TrainingSession::world_size() const { return comm_->size(); }
+monitoring::TrainingMetrics* TrainingSession::metrics() { return monitor_ ? &monitor_->metrics() : nullptr; }
 
 std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   auto checkpoint = checkpoints::CheckpointStore::resume(setup_.run_dir, config_.checkpoint.resume);
   if (!checkpoint) return std::nullopt;
   checkpoint->require_world_size(world_size());
+  if (module_name_ == "student") {
+    // Another memory kind would only fail on parameter names below: say what is wrong.
+    const auto stored =
+        config::parse_config(checkpoint->config(), checkpoint->dir().string() + "/manifest.yaml config");
+    if (stored.model.student.kind != config_.model.student.kind) {
+      throw std::invalid_argument(checkpoint->dir().string() +
+                                  ": holds a student with model.student.kind=" + stored.model.student.kind +
+                                  ", but this run has model.student.kind=" + config_.model.student.kind +
+                                  " (use another output directory, or the same kind)");
+    }
+  }
   checkpoint->load_module(module_name_, module_);
   checkpoint->load_optimizer(module_name_, *optimizer_);
   checkpoint->rank_state(rank()).rng.restore();

@@ -41,6 +41,7 @@ class Checkpointer;
 }
 namespace chimera::monitoring {
 class Monitor;
+class TrainingMetrics;
 }
 
 namespace chimera::trainer {
@@ -96,6 +97,8 @@ class TrainingSession {
   int64_t start_step() const { return start_step_; }
   GradReducer& reducer() { return *reducer_; }
   launch::Communicator& communicator() { return *comm_; }
+  // This rank's metrics facade, or null when monitoring is off (stages report their own counters).
+  monitoring::TrainingMetrics* metrics();
   // Epoch of an optimizer step (0-based).
   int64_t epoch_of(int64_t step) const { return step / budget_.steps_per_epoch; }
 

@@ -1,6 +1,9 @@
 #pragma once
 // Tiny model options shared by the models tests (CPU, milliseconds per step).
 // 28x28 images, patch 14 -> 4 patches of width 16; õ = 4*4 + 4 = 20; memory 4 slots x 32.
+#include <string>
+
+#include "models/memories/memory_factory.h"
 #include "models/student_model.h"
 #include "models/teacher_model.h"
 
@@ -53,6 +56,39 @@ inline StudentModelOptions tiny_student_options() {
   o.obs = tiny_obs_options();
   o.memory = tiny_kinaema_options();
   o.decoder = tiny_decoder_options(o.memory.dim);
+  return o;
+}
+
+// Tiny memory of any kind (models/student_memory.h), decoder width 16. Widths are chosen so
+// that some kinds need the `to_tokens` map (xlstm 8, moog 24) and others do not.
+inline StudentMemoryOptions tiny_memory_options(const std::string& kind) {
+  StudentMemoryOptions o = tiny_kinaema_options();
+  o.kind = kind;
+  o.token_dim = 16;
+  o.obs_patches = 4;
+  o.obs_patch_dim = 4;
+  o.obs_odom_dim = 4;
+  o.gru.hidden = 32;
+  o.lru.state = 12;
+  o.lru.readout = 32;
+  o.xlstm.heads = 2;
+  o.xlstm.head_dim = 8;
+  o.xlstm.readout_queries = 3;
+  o.moog.tokens = 6;
+  o.moog.dim = 24;
+  o.moog.heads = 2;
+  o.moog.layers = 1;
+  o.ema.slots = 4;
+  o.ema.dim = 32;
+  return o;
+}
+
+// A tiny student whose memory is `kind` (the decoder's memory width follows the memory).
+inline StudentModelOptions tiny_student_options(const std::string& kind) {
+  StudentModelOptions o;
+  o.obs = tiny_obs_options();
+  o.memory = tiny_memory_options(kind);
+  o.decoder = tiny_decoder_options(student_memory_shape(o.memory).token_dim);
   return o;
 }
 

@@ -9,7 +9,8 @@ Two honest checks without a trained model:
     $CHIMERA_PREDICTIONS_OUT when that is set; its rows follow expected_row()
     below (same formula as prediction_value() in tests/trainer/eval_report_test.cpp).
     The test binary is $CHIMERA_TRAINER_TESTS, else <dir of $CHIMERA_BIN>/tests/chimera_trainer_tests.
-Once `chimera eval` exists, an end-to-end test should read its predictions.h5 too.
+The predictions.h5 of a real `chimera eval` run is read in
+tests/python/test_training.py (test_eval_predictions_h5_matches_results_json).
 """
 import json
 import os
@@ -111,8 +112,12 @@ def check_figures(out, n_models):
 
 
 def test_plot_report_renders_five_figures(tmp_path):
-    res = results([model("LBHT (teacher)", "teacher", 1.0), model("Kinaema", "kinaema", 0.7),
-                   model("Chimera", "chimera", 0.9)])
+    teacher = model("LBHT (teacher)", "teacher", 1.0)
+    # As `chimera eval` gives it: N_t at the memory grid only (bottleneck per prefix), no histogram.
+    teacher["stability"].update(sampling="prefixes", steps=list(range(100, 801, 100)),
+                                normalized_update_norm=[0.05 + 0.001 * k for k in range(8)],
+                                token_change_edges=[], token_change_counts=[], token_change_episodes=0)
+    res = results([teacher, model("Kinaema", "kinaema", 0.7), model("Chimera", "chimera", 0.9)])
     check_figures(run_plot(tmp_path, res), 3)
 
 
@@ -145,7 +150,7 @@ def expected_row(i):
     model = 0 if i < 20 else 1
     pred = [0.5 * i + 0.25 * k for k in range(12)]
     true = [0.125 * i - 0.5 * k for k in range(12)]
-    return {"model": model, "episode": i // 4, "memory_step": 10 * (i % 5 + 1), "query_step": i % 7 + 1,
+    return {"model": model, "episode": i // 4, "seq_len": 100 * (i % 2 + 1), "memory_step": 10 * (i % 5 + 1), "query_step": i % 7 + 1,
             "pred_translation": pred[:3], "pred_rotation": pred[3:], "true_translation": true[:3],
             "true_rotation": true[3:], "translation_error_m": 0.01 * i, "rotation_error_deg": 1.5 * i}
 
@@ -169,7 +174,7 @@ def test_predictions_h5_round_trips_through_h5py(tmp_path):
         assert f.attrs["schema"] in ("chimera.predictions", b"chimera.predictions")
         assert int(f.attrs["version"]) == 1
         assert list(f["model_names"].asstr()[:]) == MODEL_NAMES
-        shapes = {"model": (N_ROWS,), "episode": (N_ROWS,), "memory_step": (N_ROWS,), "query_step": (N_ROWS,),
+        shapes = {"model": (N_ROWS,), "episode": (N_ROWS,), "seq_len": (N_ROWS,), "memory_step": (N_ROWS,), "query_step": (N_ROWS,),
                   "pred_translation": (N_ROWS, 3), "pred_rotation": (N_ROWS, 9), "true_translation": (N_ROWS, 3),
                   "true_rotation": (N_ROWS, 9), "translation_error_m": (N_ROWS,), "rotation_error_deg": (N_ROWS,)}
         for name, shape in shapes.items():

@@ -2,7 +2,9 @@
 real `mpirun`: the same global batch on 1, 2 and 3 ranks gives the same
 parameters; a run stopped by SIGTERM (or killed with -9) and resumed ends
 exactly where the uninterrupted run ends; the Kinaema baseline is distillation
-with lambda = 0; losses go down."""
+with lambda = 0; losses go down; `chimera eval` gives the same numbers (memory
+stability included) on 1 and 2 ranks, and its predictions.h5, read with h5py,
+holds the errors and accuracies of results.json."""
 import json
 import os
 import re
@@ -11,6 +13,7 @@ import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 from conftest import CHIMERA_BIN, SOURCE_DIR, run_chimera
@@ -176,22 +179,149 @@ def test_distillation_leaves_the_teacher_untouched(work, teacher):
     assert max_abs_diff(work, teacher, teacher) == 0.0
 
 
-@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
-def test_eval_on_two_ranks_equals_one_rank(work, teacher):
+@pytest.fixture(scope="module")
+def evals(work, teacher):
+    """`chimera eval` of the teacher and a Kinaema student on the tiny test split,
+    with predictions.h5: on 1 rank (runs/eval1) and, with mpirun, on 2 (runs/eval2)."""
     test_split = run_chimera("simulate", "--config", TINY, "data.split=test", "data.forward_m=0.25",
                              "data.turn_deg=10", cwd=work)
     assert test_split.returncode == 0, test_split.stderr
     train(work, "distill", "--baseline", "train.steps=2", "distill.out=runs/eval-student")
-    checkpoints = f"eval.checkpoints=[{teacher},runs/eval-student]"
-    train(work, "eval", checkpoints, "eval.out=runs/eval1")
-    train(work, "eval", checkpoints, "eval.out=runs/eval2", ranks=2)
-    one, two = (json.loads((work / f"runs/{d}/results.json").read_text()) for d in ("eval1", "eval2"))
+    common = [f"eval.checkpoints=[{teacher},runs/eval-student]", "eval.save_predictions=true"]
+    train(work, "eval", *common, "eval.out=runs/eval1")
+    if MPIRUN is not None:
+        train(work, "eval", *common, "eval.out=runs/eval2", ranks=2)
+    return work / "runs"
+
+
+def results_of(evals, name):
+    return json.loads((evals / name / "results.json").read_text())
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_eval_on_two_ranks_equals_one_rank(evals):
+    one, two = results_of(evals, "eval1"), results_of(evals, "eval2")
+    assert [m["kind"] for m in one["models"]] == ["teacher", "kinaema"]
     for a, b in zip(one["models"], two["models"]):
         assert a["table"] == b["table"]
         assert a["matrix"]["cells"] == b["matrix"]["cells"]
         assert a["query_age"] == b["query_age"]
         assert a["encoded_length"] == b["encoded_length"]
         assert sum(entry["accuracy"]["total"] for entry in a["table"]) > 0
+        # Memory stability from every rank's episodes, summed in episode order: bit for bit.
+        assert a["stability"] == b["stability"], a["name"]
+        # ...and from all of the episodes, not rank 0's share.
+        assert a["stability"]["episodes"] == one["settings"]["episodes"] > 1
+        assert a["stability"]["steps"] and all(n > 0 for n in a["stability"]["normalized_update_norm"])
+    teacher, student = one["models"][0]["stability"], one["models"][1]["stability"]
+    longest = max(one["settings"]["seq_lens"])
+    assert teacher["sampling"] == "prefixes" and teacher["steps"] == one["models"][0]["encoded_length"]["steps"]
+    assert student["sampling"] == "every_step" and student["steps"] == list(range(1, longest + 1))
+    assert student["token_change_episodes"] == one["settings"]["episodes"]
+    assert sum(student["token_change_counts"]) == student["episodes"] * student["tokens"]
     assert two["settings"]["world_size"] == 2
-    for figure in ["fig1_accuracy_vs_query_age.png", "fig3_accuracy_matrix.png"]:
-        assert (work / "runs/eval2/figures" / figure).stat().st_size > 1000
+    for figure in ["fig1_accuracy_vs_query_age.png", "fig3_accuracy_matrix.png", "fig4_memory_stability.png"]:
+        assert (evals / "eval2/figures" / figure).stat().st_size > 1000
+
+
+PREDICTION_COLUMNS = {"model": 1, "episode": 1, "seq_len": 1, "memory_step": 1, "query_step": 1,
+                      "pred_translation": 3, "pred_rotation": 9, "true_translation": 3, "true_rotation": 9,
+                      "translation_error_m": 1, "rotation_error_deg": 1}
+
+
+def read_predictions(path):
+    h5py = pytest.importorskip("h5py")
+    with h5py.File(path, "r") as f:
+        assert f.attrs["schema"] in ("chimera.predictions", b"chimera.predictions")
+        names = list(f["model_names"].asstr()[:])
+        data = {name: f[name][:] for name in PREDICTION_COLUMNS}
+    return names, data
+
+
+def rotation_error_deg(pred9, true9):
+    """The geodesic angle after projecting the raw prediction onto SO(3) (models/pose.cpp), in numpy."""
+    u, _, vt = np.linalg.svd(pred9.reshape(-1, 3, 3).astype(np.float64))
+    d = np.ones((len(u), 3))
+    d[:, 2] = np.sign(np.linalg.det(u @ vt))
+    projected = (u * d[:, None, :]) @ vt
+    rel = np.transpose(projected, (0, 2, 1)) @ true9.reshape(-1, 3, 3).astype(np.float64)
+    return np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+
+
+def counts(data, rows, thresholds):
+    """ACC counts of results.json ({"within", "total"}) for the selected rows, from the stored errors."""
+    t, r = data["translation_error_m"][rows], data["rotation_error_deg"][rows]
+    return {"within": [int(((t < th["metres"]) & (r < th["degrees"])).sum()) for th in thresholds],
+            "total": int(rows.sum())}
+
+
+def same_counts(expected, acc):
+    return {"within": acc["within"], "total": acc["total"]} == expected
+
+
+def test_eval_predictions_h5_matches_results_json(evals):
+    results = results_of(evals, "eval1")
+    names, data = read_predictions(evals / "eval1" / "predictions.h5")
+    assert names == [m["name"] for m in results["models"]]
+    n = len(data["model"])
+    assert n > 0
+    for name, width in PREDICTION_COLUMNS.items():
+        assert data[name].shape == ((n,) if width == 1 else (n, width)), name
+    assert set(np.unique(data["model"])) == {0, 1}
+    assert set(np.unique(data["seq_len"])) == set(results["settings"]["seq_lens"])
+    assert (data["memory_step"] <= data["seq_len"]).all() and (data["query_step"] <= data["memory_step"]).all()
+
+    # The stored errors are those of the stored prediction and ground truth (float32 storage).
+    np.testing.assert_allclose(np.linalg.norm(data["pred_translation"].astype(np.float64) -
+                                                data["true_translation"], axis=1),
+                                data["translation_error_m"], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(rotation_error_deg(data["pred_rotation"], data["true_rotation"]),
+                                data["rotation_error_deg"], atol=0.05)
+    # The ground-truth rotations are rotations.
+    true_r = data["true_rotation"].reshape(-1, 3, 3).astype(np.float64)
+    np.testing.assert_allclose(true_r @ np.transpose(true_r, (0, 2, 1)), np.broadcast_to(np.eye(3), true_r.shape),
+                                atol=1e-5)
+
+    # Every accuracy of results.json, recounted from the rows.
+    thresholds, longest = results["thresholds"], max(results["settings"]["seq_lens"])
+    for index, m in enumerate(results["models"]):
+        mine = data["model"] == index
+        for entry in m["table"]:  # Table 1: memory M_T of episodes evaluated at T
+            rows = mine & (data["seq_len"] == entry["seq_len"]) & (data["memory_step"] == entry["seq_len"])
+            assert same_counts(counts(data, rows, thresholds), entry["accuracy"]), (m["name"], entry["seq_len"])
+        at_longest = mine & (data["seq_len"] == longest)
+        for step, acc in zip(m["encoded_length"]["steps"], m["encoded_length"]["accuracy"]):
+            assert same_counts(counts(data, at_longest & (data["memory_step"] == step), thresholds), acc), step
+        matrix = m["matrix"]
+        edges = matrix["query_step_edges"]
+        for i, step in enumerate(matrix["memory_steps"]):
+            for j, acc in enumerate(matrix["cells"][i]):
+                rows = (at_longest & (data["memory_step"] == step) & (data["query_step"] > edges[j]) &
+                        (data["query_step"] <= edges[j + 1]))
+                assert same_counts(counts(data, rows, thresholds), acc), (m["name"], step, j)
+        qa = m["query_age"]
+        edges = qa["query_step_edges"]
+        for j, acc in enumerate(qa["bins"]):
+            rows = (at_longest & (data["memory_step"] == qa["memory_step"]) & (data["query_step"] > edges[j]) &
+                    (data["query_step"] <= edges[j + 1]))
+            assert same_counts(counts(data, rows, thresholds), acc), (m["name"], "query age", j)
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_eval_predictions_of_two_ranks_are_those_of_one(evals):
+    """Two ranks write predictions.h5 and predictions-rank1.h5; together they hold the 1-rank rows."""
+    _, one = read_predictions(evals / "eval1" / "predictions.h5")
+    parts = [read_predictions(evals / "eval2" / f)[1] for f in ("predictions.h5", "predictions-rank1.h5")]
+    assert all(len(p["model"]) > 0 for p in parts)
+    two = {name: np.concatenate([p[name] for p in parts]) for name in PREDICTION_COLUMNS}
+    # lexsort is stable (the last key is the primary one): rows of one (model, seq_len, episode,
+    # memory step) come from one rank, in the order both runs wrote them.
+    keys = ("memory_step", "episode", "seq_len", "model")
+
+    def ordered(d):
+        order = np.lexsort([d[k] for k in keys])
+        return {name: d[name][order] for name in PREDICTION_COLUMNS}
+
+    one, two = ordered(one), ordered(two)
+    for name in PREDICTION_COLUMNS:
+        np.testing.assert_allclose(two[name], one[name], rtol=0, atol=1e-5, err_msg=name)

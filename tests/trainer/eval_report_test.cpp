@@ -331,6 +331,43 @@ TEST(EvalReport, MemoryStabilityMatchesHandComputedValues) {
   EXPECT_EQ(s.token_change_episodes, 2);
 }
 
+TEST(EvalReport, SampledTeacherStabilityMatchesHandComputedValues) {
+  // One token of two values, bottlenecks of the prefixes 1, 2, 3: B~_1 = (1, 0),
+  // B~_2 = (1, 2), B~_3 = (4, 2); N sampled at steps 2 and 3 (before = B~_1, B~_2).
+  // eta over the distinct prefixes 1, 2, 3 = (1 + 3 + 6) / 3 = 10/3;
+  // N_2 = |B~_2 - B~_1| / eta = 2 * 3/10 = 0.6, N_3 = 3 * 3/10 = 0.9.
+  MemoryStabilityAccumulator acc;
+  const auto at = torch::tensor({1.0, 2.0, 4.0, 2.0}).view({2, 1, 2});
+  const auto before = torch::tensor({1.0, 0.0, 1.0, 2.0}).view({2, 1, 2});
+  acc.add_sampled_episode({2, 3}, at, before);
+  auto s = acc.result();
+  EXPECT_EQ(s.sampling, "prefixes");
+  EXPECT_EQ(s.steps, (std::vector<int64_t>{2, 3}));
+  ASSERT_EQ(s.normalized_update_norm.size(), 2u);
+  EXPECT_NEAR(s.normalized_update_norm[0], 0.6, 1e-12);
+  EXPECT_NEAR(s.normalized_update_norm[1], 0.9, 1e-12);
+  EXPECT_EQ(s.episodes, 1);
+  EXPECT_EQ(s.tokens, 1);
+  EXPECT_TRUE(s.token_change_counts.empty() && s.token_change_edges.empty());
+  // Steps without a predecessor, or not increasing, are refused.
+  EXPECT_THROW(acc.add_sampled_episode({1, 3}, at, before), c10::Error);
+  EXPECT_THROW(acc.add_sampled_episode({3, 2}, at, before), c10::Error);
+}
+
+TEST(EvalReport, MemoryStabilityIsIndependentOfTheOrderEpisodesArriveIn) {
+  // What makes 1-rank and n-rank eval agree bit for bit: records are summed in
+  // their order key, not in arrival order (floating-point sums depend on order).
+  torch::manual_seed(7);
+  std::vector<torch::Tensor> episodes;
+  for (int i = 0; i < 5; ++i) episodes.push_back(torch::randn({9, 3, 4}, torch::kFloat64) * (i + 1));
+  MemoryStabilityAccumulator in_order, shuffled;
+  for (int i = 0; i < 5; ++i) in_order.add_episode(episodes[i], 0, true, i);
+  for (int i : {3, 0, 4, 1, 2}) shuffled.add_episode(episodes[i], 0, true, i);
+  EXPECT_TRUE(in_order.result() == shuffled.result());
+  EXPECT_EQ(in_order.result().episodes, 5);
+  EXPECT_EQ(in_order.result().token_change_episodes, 5);
+}
+
 // Row i of the predictions file the Python test checks (expected_row() in
 // tests/python/test_eval_report.py): value k of pred12 = 0.5 i + 0.25 k, of the
 // ground truth (t, R row-major) = 0.125 i - 0.5 k.
@@ -343,6 +380,7 @@ PredictionBatch rows(int64_t first, int64_t n) {
   const auto k = torch::arange(12, torch::kFloat64);
   const auto fi = i.to(torch::kFloat64).unsqueeze(1);
   b.episode = i.div(4, "floor");
+  b.seq_len = (torch::remainder(i, 2) + 1) * 100;
   b.memory_step = (torch::remainder(i, 5) + 1) * 10;
   b.query_step = (torch::remainder(i, 7) + 1).to(torch::kInt32);  // any integer dtype is accepted
   b.pred12 = fi * 0.5 + k * 0.25;
@@ -360,6 +398,7 @@ void check_predictions(const std::string& path) {
   for (int64_t i = 0; i < 37; ++i) {
     EXPECT_EQ(t.model[i], i < 20 ? 0 : 1);
     EXPECT_EQ(t.episode[i], i / 4);
+    EXPECT_EQ(t.seq_len[i], 100 * (i % 2 + 1));
     EXPECT_EQ(t.memory_step[i], 10 * (i % 5 + 1));
     EXPECT_EQ(t.query_step[i], i % 7 + 1);
     for (int64_t k = 0; k < 3; ++k) {

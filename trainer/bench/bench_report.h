@@ -21,6 +21,12 @@ struct Record {
     fields.emplace_back(key, std::move(value));
     return *this;
   }
+  // The value of `key`, or nullptr.
+  const Value* find(const std::string& key) const {
+    for (const auto& f : fields)
+      if (f.first == key) return &f.second;
+    return nullptr;
+  }
 };
 
 class Report {
@@ -32,6 +38,7 @@ class Report {
   void print_table(std::ostream& os) const;
   void print_json(std::ostream& os) const;
   const std::vector<Record>& records() const { return records_; }
+  std::vector<Record>& records() { return records_; }
 
  private:
   std::vector<Record> records_;
@@ -41,6 +48,16 @@ struct BenchArgs {
   config::Config config;
   int repeats = 5;  // timed repetitions after warm-up; medians are reported
   int warmup = 2;
+  // Model-bench knobs (student-step, teacher-train, student-train, scaling); sizes come from
+  // `config` (model.*, data.image_size), these only pick the measured points.
+  std::string device = "";             // cpu | cuda | "" = train.device (auto: CUDA when present)
+  std::vector<int64_t> batch_sizes;    // empty = the case's default
+  std::vector<int64_t> lengths;        // sequence lengths T; empty = the case's default
+  int64_t queries = 16;                // query images per sequence (teacher) / per segment (student)
+  double bandwidth = 3.35e12;          // HBM bytes/s for the weight-bandwidth limit (H100 SXM)
+  double peak_flops = 989e12;          // dense bf16 FLOP/s for MFU (H100 SXM)
+  bool graph = true;                   // student-step / scaling: also time the CUDA-graph step
+  bool reference = false;              // also run bench/reference (PyTorch eager) and report ratios
 };
 
 // Median of a list of samples (the figure every case reports).
@@ -48,5 +65,10 @@ double median(std::vector<double> samples);
 
 // The cases; each appends its records to the report.
 void bench_simulate(const BenchArgs& args, Report& report);
+// Model benchmarks (trainer/bench/bench_<case>.cpp; shared helpers in bench_util.h).
+void bench_student_step(const BenchArgs& args, Report& report);
+void bench_teacher_train(const BenchArgs& args, Report& report);
+void bench_student_train(const BenchArgs& args, Report& report);
+void bench_scaling(const BenchArgs& args, Report& report);
 
 }  // namespace chimera::bench

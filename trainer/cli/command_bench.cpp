@@ -1,9 +1,20 @@
 // `chimera bench CASE [--json] [key=value...]`: the benchmarks. They print numbers (medians
 // after warm-up, with the device they ran on) and never assert timings.
+// Model cases (sizes from the config, so `--config configs/tiny.yaml` runs them on a CPU):
+//   student-step   inference step latency (update + decode) at batch 1 and 32, HBM limit beside
+//   teacher-train  teacher forward+backward: seq/s, tokens/s, MFU at batch 32, T in {100,200,400}
+//   student-train  one distillation step, T=200 per segment, N=distill.segments, 16 queries/segment
+//   scaling        student per-step vs teacher forward, time and peak memory, T = 100..3200
+// --reference (student-step, teacher-train, student-train) also runs bench/reference (PyTorch
+// eager) on the same sizes and adds our/their ratios.
 #include <functional>
 #include <iostream>
 #include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
+#include "trainer/bench/bench_cache.h"
 #include "trainer/bench/bench_report.h"
 #include "trainer/cli/command.h"
 
@@ -15,8 +26,37 @@ using CaseFn = std::function<void(const bench::BenchArgs&, bench::Report&)>;
 const std::map<std::string, CaseFn>& cases() {
   static const std::map<std::string, CaseFn> table = {
       {"simulate", bench::bench_simulate},
+      {"cache", bench::bench_cache},
+      {"student-step", bench::bench_student_step},
+      {"teacher-train", bench::bench_teacher_train},
+      {"student-train", bench::bench_student_train},
+      {"scaling", bench::bench_scaling},
   };
   return table;
+}
+
+// "1,32" -> {1, 32}; every entry a positive integer.
+std::vector<int64_t> parse_list(const std::string& flag, const std::string& text) {
+  std::vector<int64_t> out;
+  size_t pos = 0;
+  while (pos < text.size()) {
+    const size_t comma = std::min(text.find(',', pos), text.size());
+    const std::string item = text.substr(pos, comma - pos);
+    size_t used = 0;
+    int64_t value = 0;
+    try {
+      value = std::stoll(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (item.empty() || used != item.size() || value <= 0) {
+      throw std::invalid_argument("bench " + flag + ": expected positive integers separated by commas, got '" + text +
+                                  "'");
+    }
+    out.push_back(value);
+    pos = comma + 1;
+  }
+  return out;
 }
 
 }  // namespace
@@ -26,12 +66,28 @@ void add_bench_command(CommandSet& commands) {
   static std::string name;
   static bool json = false;
   static int repeats = 5;
+  static int warmup = 2;
+  static bench::BenchArgs knobs;  // the model cases' flags (defaults in bench_report.h)
+  static bool no_graph = false;
+  static std::string batch_sizes, lengths;  // "1,32": parsed here, so overrides after them stay overrides
   CLI::App* sub = commands.add(
       "bench", "Benchmarks (throughput, latency, scaling), machine-readable with --json", args,
       [] {
         bench::BenchArgs bench_args;
         bench_args.config = args.load();
         bench_args.repeats = repeats;
+        bench_args.warmup = warmup;
+        bench_args.device = knobs.device;
+        bench_args.batch_sizes = parse_list("--batch-sizes", batch_sizes);
+        bench_args.lengths = parse_list("--lengths", lengths);
+        bench_args.queries = knobs.queries;
+        bench_args.bandwidth = knobs.bandwidth;
+        bench_args.peak_flops = knobs.peak_flops;
+        bench_args.graph = !no_graph;
+        bench_args.reference = knobs.reference;
+        if (bench_args.reference && name != "student-step" && name != "teacher-train" && name != "student-train") {
+          throw std::invalid_argument("bench --reference: only for student-step, teacher-train and student-train");
+        }
         bench::Report report;
         cases().at(name)(bench_args, report);
         if (json) {
@@ -48,6 +104,18 @@ void add_bench_command(CommandSet& commands) {
       });
   sub->add_flag("--json", json, "print the records as JSON");
   sub->add_option("--repeats", repeats, "timed repetitions after warm-up")->check(CLI::PositiveNumber);
+  sub->add_option("--warmup", warmup, "untimed repetitions first")->check(CLI::NonNegativeNumber);
+  sub->add_option("--device", knobs.device, "cpu | cuda (default: train.device)")
+      ->check(CLI::IsMember({"cpu", "cuda"}));
+  sub->add_option("--batch-sizes", batch_sizes, "batch sizes to measure, e.g. 1,32 (default: per case)");
+  sub->add_option("--lengths", lengths, "sequence lengths T, e.g. 100,200,400 (default: per case)");
+  sub->add_option("--queries", knobs.queries, "query images per sequence / per segment")->check(CLI::PositiveNumber);
+  sub->add_option("--bandwidth", knobs.bandwidth, "memory bandwidth in bytes/s for the weight-bandwidth limit")
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--peak-flops", knobs.peak_flops, "peak FLOP/s for MFU (bf16 dense)")->check(CLI::PositiveNumber);
+  sub->add_flag("--no-graph", no_graph, "student-step / scaling: eager step only (no CUDA graph)");
+  sub->add_flag("--reference", knobs.reference,
+                "also time bench/reference (PyTorch eager, same sizes) and report our/their ratio");
 }
 
 }  // namespace chimera::cli

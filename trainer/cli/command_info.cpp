@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "models/memories/memory_factory.h"
 #include "models/model_stats.h"
 #include "trainer/cli/command.h"
 #include "trainer/model_factory.h"
@@ -55,7 +56,8 @@ void add_info_command(CommandSet& commands) {
     const int64_t frames = seq_len > 0 ? seq_len : cfg.train.max_len;
     const auto so = student_options(cfg);
     const auto to = teacher_options(cfg);
-    const int64_t memory_values = cfg.model.student.slots * cfg.model.student.dim;
+    const auto memory_shape = models::student_memory_shape(so.memory);
+    int64_t memory_values = memory_shape.values;
 
     std::vector<ModelInfo> infos;
     {
@@ -65,13 +67,15 @@ void add_info_command(CommandSet& commands) {
         auto m = make_student(cfg, /*load_weights=*/false);
         s.params = models::parameter_breakdown(*m);
         s.total = models::count_parameters(*m);
+        memory_values = m->memory_values();  // the memory's own count (= memory_shape.values)
       }
       const double obs = models::observation_encoder_flops(so.obs);
-      const double update = models::kinaema_update_flops(so.memory);
+      const double update = models::student_memory_update_flops(so.memory);
       s.flops = {{"observation_per_frame", obs},
                  {"memory_update", update},
                  {"update_step", obs + update},
-                 {"decode_per_query", models::pose_decoder_flops(so.decoder, so.memory.slots, 1)}};
+                 {"decode_per_query", models::student_memory_readout_flops(so.memory) +
+                                          models::pose_decoder_flops(so.decoder, memory_shape.tokens, 1)}};
       infos.push_back(std::move(s));
 
       ModelInfo t;
@@ -103,7 +107,8 @@ void add_info_command(CommandSet& commands) {
           os << ", \"" << prefix << "." << json_escape(p.name) << "\": " << p.params;
         }
       }
-      os << "},\n  \"memory_values\": " << memory_values << ",\n  \"seq_len\": " << frames << ",\n  \"models\": {";
+      os << "},\n  \"memory_kind\": \"" << json_escape(so.memory.kind) << "\",\n  \"memory_values\": " << memory_values
+         << ",\n  \"seq_len\": " << frames << ",\n  \"models\": {";
       for (size_t k = 0; k < infos.size(); ++k) {
         const auto& info = infos[k];
         os << (k ? "," : "") << "\n    \"" << (k == 0 ? "student" : "teacher") << "\": {\"params_total\": " << info.total
@@ -135,8 +140,12 @@ void add_info_command(CommandSet& commands) {
                   << "\n";
       }
     }
-    std::cout << "memory: " << cfg.model.student.slots << " x " << cfg.model.student.dim << " = " << memory_values
-              << " values\n";
+    std::cout << "memory (" << so.memory.kind << "): ";
+    if (memory_shape.state.size() > 1) {
+      for (size_t i = 0; i < memory_shape.state.size(); ++i) std::cout << (i ? " x " : "") << memory_shape.state[i];
+      std::cout << " = ";
+    }
+    std::cout << memory_values << " values\n";
     return 0;
   }, [](CLI::App* sub) {
     sub->add_flag("--json", json, "print a JSON object instead of a table");

@@ -306,16 +306,20 @@ void Config::validate() const {
   m.require(model.encoder.embed_dim == model.decoder.dim, "decoder.dim",
             "must equal model.encoder.embed_dim (goal patches and memory tokens share the width)",
             model.decoder.dim);
-  m.require(model.student.dim % model.decoder.dim == 0, "student.dim",
-            "must be a multiple of model.decoder.dim (memory is reshaped into decoder tokens)",
-            model.student.dim);
   m.require(model.teacher.dim % model.decoder.dim == 0, "teacher.dim",
             "must be a multiple of model.decoder.dim", model.teacher.dim);
-  m.require(model.teacher.dim == model.student.dim, "teacher.dim",
-            "must equal model.student.dim (bottleneck and memory are distilled value by value)",
-            model.teacher.dim);
-  m.require(model.teacher.tokens == model.student.slots, "teacher.tokens",
-            "must equal model.student.slots", model.teacher.tokens);
+  if (model.student.kind == "kinaema") {
+    // The other kinds map their memory to decoder tokens (and, when distillable, to the
+    // teacher's bottleneck) with learned linear maps, so only Kinaema's shapes are tied.
+    m.require(model.student.dim % model.decoder.dim == 0, "student.dim",
+              "must be a multiple of model.decoder.dim (memory is reshaped into decoder tokens)",
+              model.student.dim);
+    m.require(model.teacher.dim == model.student.dim, "teacher.dim",
+              "must equal model.student.dim (bottleneck and memory are distilled value by value)",
+              model.teacher.dim);
+    m.require(model.teacher.tokens == model.student.slots, "teacher.tokens",
+              "must equal model.student.slots", model.teacher.tokens);
+  }
   m.require(data.image_size % model.encoder.patch_size == 0, "encoder.patch_size",
             "must divide data.image_size", model.encoder.patch_size);
   root.section("distill").require(distill.bptt == 0 || distill.bptt <= distill.max_len, "bptt",

@@ -85,7 +85,7 @@ struct DistillConfig {
     v.field("queries", queries, "queries per segment (0 = all observed + alternative)");
     v.field("teacher", teacher, "cache|live: where the targets come from");
     v.field("teacher_checkpoint", teacher_checkpoint, "frozen teacher checkpoint");
-    v.field("cache", cache, "teacher-target cache directory");
+    v.field("cache", cache, "teacher-target cache directory (empty = cache.out)");
     v.field("epochs", epochs, "training epochs");
     v.field("out", out, "run directory");
   }
@@ -108,20 +108,24 @@ struct CacheConfig {
   std::string dtype = "float16";  // float32 | float16 | bfloat16
   int64_t compression = 0;
   int64_t prefix_batch = 8;  // prefixes per teacher forward
+  int64_t commit_episodes = 16;  // episodes per committed chunk (what a killed build loses at most)
 
   template <class V>
   void visit(V& v) {
-    v.field("out", out, "cache directory");
+    v.field("out", out, "cache directory (build-cache writes it; distill reads it unless distill.cache is set)");
     v.field("stride", stride, "segment-end grid");
     v.field("dtype", dtype, "float32|float16|bfloat16 storage type");
     v.field("compression", compression, "gzip level (0 = none)");
     v.field("prefix_batch", prefix_batch, "prefixes per teacher forward");
+    v.field("commit_episodes", commit_episodes, "episodes per committed chunk of a build (resume granularity)");
   }
   void validate(const Validator& c) const {
     c.positive("stride", stride);
     c.one_of("dtype", dtype, {"float32", "float16", "bfloat16"});
     c.in_range<int64_t>("compression", compression, 0, 9);
     c.positive("prefix_batch", prefix_batch);
+    c.positive("commit_episodes", commit_episodes);
+    c.require(!out.empty(), "out", "must not be empty", out);
   }
 };
 

@@ -120,7 +120,8 @@ bool AccuracyMatrix::operator==(const AccuracyMatrix& o) const {
 }
 
 bool MemoryStability::operator==(const MemoryStability& o) const {
-  return steps == o.steps && normalized_update_norm == o.normalized_update_norm && episodes == o.episodes &&
+  return sampling == o.sampling && steps == o.steps && normalized_update_norm == o.normalized_update_norm &&
+         episodes == o.episodes &&
          tokens == o.tokens && token_change_edges == o.token_change_edges &&
          token_change_counts == o.token_change_counts && token_change_episodes == o.token_change_episodes;
 }

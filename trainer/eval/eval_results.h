@@ -97,9 +97,14 @@ struct AccuracyMatrix {
 //   f_b = c_b / sum_b' c_b'; token_change_counts[k] = number of (episode, token)
 //   pairs with f_b in [token_change_edges[k], token_change_edges[k+1]) (the last
 //   bin also takes values >= the last edge).
+//   sampling = "every_step": a recurrent memory, N_t at every t = 1..T from one
+//   rollout; "prefixes": the non-causal teacher, whose B~_t is recomputed from
+//   o_1..o_t, so N_t = ||B~_t - B~_{t-1}||_1 / eta only at sampled steps t (the
+//   memory grid), eta the mean ||B~||_1 over the prefixes computed (no histogram).
 // See MemoryStabilityAccumulator for the computation from memory trajectories.
 struct MemoryStability {
-  std::vector<int64_t> steps;                   // (T,)
+  std::string sampling = "every_step";          // "every_step" | "prefixes"
+  std::vector<int64_t> steps;                   // (T,) or the sampled steps
   std::vector<double> normalized_update_norm;   // (T,) dimensionless
   int64_t episodes = 0;                         // episodes averaged into N_t
   int64_t tokens = 0;                           // memory tokens per episode (B)

@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <iostream>
 
 #include "checkpoints/checkpoint.h"
@@ -61,7 +62,7 @@ LoadedModel load_model(const std::string& path, const torch::Device& device) {
     const bool distilled = stored.distill.weight > 0;
     model.result.kind = distilled ? ModelKind::kChimera : ModelKind::kKinaema;
     model.result.name = distilled ? "Chimera (ours)" : "Kinaema";
-    model.result.memory_values = stored.model.student.slots * stored.model.student.dim;
+    model.result.memory_values = model.student->memory_values();
   } else {
     throw std::invalid_argument(dir.string() + ": holds neither a teacher nor a student");
   }
@@ -83,27 +84,61 @@ std::vector<int64_t> query_edges(int64_t length) {
   return edges;
 }
 
-// The memories of one episode at the grid steps: (G, S, E); the student also
-// gives its whole trajectory M_0..M_T for the stability analysis.
+// The memories of one episode at the grid steps: (G, S, E). With `stability`,
+// also what the stability analysis needs: the student's whole trajectory
+// M_0..M_T (one rollout), or the teacher's bottleneck at m - 1 for every grid
+// step m >= 2 (the teacher is non-causal: B~_{m-1} is its own prefix).
 struct EpisodeMemories {
-  torch::Tensor at_grid;     // (G, S, E)
-  torch::Tensor trajectory;  // (T + 1, S, E) student only
+  torch::Tensor at_grid;                // (G, S, E)
+  torch::Tensor trajectory;             // (T + 1, S, E) student only
+  std::vector<int64_t> sampled_steps;   // teacher: grid steps m >= 2
+  torch::Tensor sampled_at, sampled_before;  // teacher: (K, S, E) B~_m and B~_{m-1}
 };
 
 EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, const torch::Tensor& odometry,
-                            const std::vector<int64_t>& grid) {
+                            const std::vector<int64_t>& grid, bool stability) {
   EpisodeMemories out;
   if (model.teacher) {
     const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
-    out.at_grid = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
+    if (!stability) {
+      out.at_grid = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
+      return out;
+    }
+    // One batch of prefixes: the grid steps and their predecessors, increasing.
+    std::vector<int64_t> ends(grid);
+    for (int64_t m : grid)
+      if (m >= 2) ends.push_back(m - 1);
+    std::sort(ends.begin(), ends.end());
+    ends.erase(std::unique(ends.begin(), ends.end()), ends.end());
+    const auto all = bottleneck_at_ends(model.teacher, obs, ends).squeeze(1);  // (N, S, E)
+    auto index_of = [&](int64_t step) {
+      return static_cast<int64_t>(std::lower_bound(ends.begin(), ends.end(), step) - ends.begin());
+    };
+    std::vector<int64_t> grid_rows, at_rows, before_rows;
+    for (int64_t m : grid) {
+      grid_rows.push_back(index_of(m));
+      if (m < 2) continue;
+      out.sampled_steps.push_back(m);
+      at_rows.push_back(index_of(m));
+      before_rows.push_back(index_of(m - 1));
+    }
+    auto rows = [&](const std::vector<int64_t>& r) {
+      return all.index_select(0, torch::tensor(r, torch::kInt64).to(all.device()));
+    };
+    out.at_grid = rows(grid_rows);
+    if (!out.sampled_steps.empty()) {
+      out.sampled_at = rows(at_rows);
+      out.sampled_before = rows(before_rows);
+    }
     return out;
   }
   const int64_t length = images.size(1);
   const auto obs = model.student->encode_frames(images, odometry);  // (1, T, D)
   std::vector<torch::Tensor> trajectory = {model.student->init_memory(1)};
   for (int64_t t = 0; t < length; ++t) trajectory.push_back(model.student->update(trajectory.back(), obs.select(1, t)));
-  out.trajectory = torch::cat(trajectory);  // (T + 1, S, E)
-  out.at_grid = out.trajectory.index_select(0, torch::tensor(grid, torch::kInt64).to(out.trajectory.device()));
+  const auto all = torch::cat(trajectory);  // (T + 1, S, E)
+  out.at_grid = all.index_select(0, torch::tensor(grid, torch::kInt64).to(all.device()));
+  if (stability) out.trajectory = all;
   return out;
 }
 
@@ -145,7 +180,7 @@ void sum_over_ranks(ModelResult& result, launch::Communicator& comm) {
 
 }  // namespace
 
-EvalResults run_evaluation(const config::Config& config) {
+EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks) {
   const torch::Device device = training_device(config.train);
   auto& world = launch::World::get();
   auto comm = world.new_communicator(communicator_options(config.distributed), torch::Device(torch::kCPU));
@@ -208,8 +243,12 @@ EvalResults run_evaluation(const config::Config& config) {
         const auto images = data::normalize_images(file.read_rgb(local, 0, length)).unsqueeze(0).to(device);
         const auto odometry = file.read_odometry(local).narrow(0, 0, length).unsqueeze(0).to(device);
         const auto poses = file.read_poses(local).narrow(0, 0, length).to(torch::kFloat64);
-        EpisodeMemories memories = memories_of(model, images, odometry, grid);
-        if (memories.trajectory.defined()) stability.add_episode(memories.trajectory, 0, is_longest);
+        // Stability at the longest length only, so N_t and the histogram describe the same sequences.
+        EpisodeMemories memories = memories_of(model, images, odometry, grid, is_longest);
+        if (memories.trajectory.defined()) stability.add_episode(memories.trajectory, 0, true, episode);
+        if (!memories.sampled_steps.empty()) {
+          stability.add_sampled_episode(memories.sampled_steps, memories.sampled_at, memories.sampled_before, episode);
+        }
 
         // Candidate queries and the step at which each became answerable (1-based).
         torch::Tensor query_images, query_poses, query_steps;
@@ -232,7 +271,8 @@ EvalResults run_evaluation(const config::Config& config) {
           const auto rgb = observed ? file.read_rgb_at(local, indices) : file.read_alt_rgb_at(local, indices);
           const auto goals = data::normalize_images(rgb).to(device);
           const auto truth = models::relative_pose(poses[m - 1].unsqueeze(0), query_poses.index_select(0, eligible));
-          const auto pred = decode(model, memories.at_grid[static_cast<int64_t>(g)], goals).to(torch::kFloat64).cpu();
+          auto pred = decode(model, memories.at_grid[static_cast<int64_t>(g)], goals).to(torch::kFloat64).cpu();
+          if (hooks.predictions) pred = hooks.predictions(pred, truth).to(torch::kFloat64).cpu();
           const PoseErrors errors = pose_errors(pred, truth.translation, truth.rotation);
           const auto steps = query_steps.index_select(0, eligible);
           if (m == length) entry.accuracy.add(errors);
@@ -243,6 +283,7 @@ EvalResults run_evaluation(const config::Config& config) {
           }
           if (predictions) {
             PredictionBatch batch{torch::full({eligible.numel()}, episode, torch::kInt64),
+                                  torch::full({eligible.numel()}, length, torch::kInt64),
                                   torch::full({eligible.numel()}, m, torch::kInt64), steps, pred,
                                   truth.translation, truth.rotation, errors};
             predictions->append(static_cast<int>(model_index), batch);
@@ -258,7 +299,8 @@ EvalResults run_evaluation(const config::Config& config) {
       result.table.push_back(entry);
     }
     sum_over_ranks(result, *comm);
-    if (comm->rank() == 0) result.stability = stability.result();
+    stability.merge_over(*comm);
+    result.stability = stability.result();
     results.settings.episodes = evaluated;
     results.models.push_back(result);
   }

@@ -12,14 +12,28 @@
 //   ground truth = the query's pose in the agent's frame at step m.
 // From these: Table 1 (m = T), accuracy vs query step at m = T, accuracy vs
 // encoded length m, the (memory step, query step) matrix, and the memory
-// stability N_t. Counts are summed over ranks, so any world size gives the
-// same numbers. Rank 0's return value is complete.
+// stability N_t (at the longest length: the student's every step from its one
+// rollout; the teacher's at the grid steps m, from its bottleneck on o_1..o_m and
+// o_1..o_{m-1}). Counts are summed over ranks and the per-episode stability
+// records gathered in episode order, so any world size gives the same numbers.
+// Rank 0's return value is complete.
+#include <functional>
+
+#include "models/pose.h"
 #include "trainer/config/config.h"
 #include "trainer/eval/eval_results.h"
 
 namespace chimera::trainer {
 
-EvalResults run_evaluation(const config::Config& config);
+// Seams for tests; the defaults evaluate the models as they are.
+struct EvalHooks {
+  // Replaces a batch of model predictions before it is scored and saved:
+  // (predicted (Q, 12) float64 on the CPU, ground truth of those Q queries) ->
+  // (Q, 12). E.g. returning the ground truth makes a perfect predictor.
+  std::function<torch::Tensor(const torch::Tensor& predicted, const models::RelativePose& truth)> predictions;
+};
+
+EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks = {});
 
 // The whole `chimera eval`: run_evaluation, then rank 0 renders results.json,
 // report.md and the figures into eval.out. Returns the exit code.

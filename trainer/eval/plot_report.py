@@ -190,8 +190,13 @@ def fig_stability(plt, results, out):
         if not s["steps"]:
             continue
         st = dict(st)
-        st.pop("marker", None)  # one point per step: lines only
-        ax.plot(s["steps"], s["normalized_update_norm"], label=f"{label(m)} ({s['episodes']} episodes)", **st)
+        what = f"{s['episodes']} episodes"
+        if s.get("sampling") == "prefixes":
+            # The teacher: B~_t recomputed per prefix, N_t only at the memory grid steps: points and lines.
+            what += ", bottleneck of prefix t vs t-1"
+        else:
+            st.pop("marker", None)  # one point per step: lines only
+        ax.plot(s["steps"], s["normalized_update_norm"], label=f"{label(m)} ({what})", **st)
         plotted += 1
     ax.set_title(r"Memory stability: normalized memory update norm $\mathcal{N}_t$")
     ax.set_xlabel("time step $t$")

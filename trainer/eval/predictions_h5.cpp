@@ -19,10 +19,11 @@ struct Column {
   H5::PredType type;
 };
 // Order fixes the file layout; keep in sync with the header's schema.
-const std::array<Column, 10>& columns() {
-  static const std::array<Column, 10> cols = {{
+const std::array<Column, 11>& columns() {
+  static const std::array<Column, 11> cols = {{
       {"model", 0, H5::PredType::NATIVE_INT32},
       {"episode", 0, H5::PredType::NATIVE_INT64},
+      {"seq_len", 0, H5::PredType::NATIVE_INT64},
       {"memory_step", 0, H5::PredType::NATIVE_INT64},
       {"query_step", 0, H5::PredType::NATIVE_INT64},
       {"pred_translation", 3, H5::PredType::NATIVE_FLOAT},
@@ -125,6 +126,7 @@ void PredictionsWriter::append(int model_index, const PredictionBatch& b) {
   std::map<std::string, torch::Tensor> data = {
       {"model", torch::full({n}, model_index, torch::kInt32)},
       {"episode", ints(b.episode, "episode")},
+      {"seq_len", ints(b.seq_len, "seq_len")},
       {"memory_step", ints(b.memory_step, "memory_step")},
       {"query_step", ints(b.query_step, "query_step")},
       {"pred_translation", pred.slice(1, 0, 3).contiguous()},
@@ -199,14 +201,15 @@ PredictionsTable read_predictions(const std::string& path) {
     const auto& c = columns();
     t.model = read_column<int32_t>(file, c[0], rows);
     t.episode = read_column<int64_t>(file, c[1], rows);
-    t.memory_step = read_column<int64_t>(file, c[2], rows);
-    t.query_step = read_column<int64_t>(file, c[3], rows);
-    t.pred_translation = read_column<float>(file, c[4], rows);
-    t.pred_rotation = read_column<float>(file, c[5], rows);
-    t.true_translation = read_column<float>(file, c[6], rows);
-    t.true_rotation = read_column<float>(file, c[7], rows);
-    t.translation_error_m = read_column<float>(file, c[8], rows);
-    t.rotation_error_deg = read_column<float>(file, c[9], rows);
+    t.seq_len = read_column<int64_t>(file, c[2], rows);
+    t.memory_step = read_column<int64_t>(file, c[3], rows);
+    t.query_step = read_column<int64_t>(file, c[4], rows);
+    t.pred_translation = read_column<float>(file, c[5], rows);
+    t.pred_rotation = read_column<float>(file, c[6], rows);
+    t.true_translation = read_column<float>(file, c[7], rows);
+    t.true_rotation = read_column<float>(file, c[8], rows);
+    t.translation_error_m = read_column<float>(file, c[9], rows);
+    t.rotation_error_deg = read_column<float>(file, c[10], rows);
     return t;
   } catch (const H5::Exception& e) {
     throw std::runtime_error(path + ": cannot read predictions: " + e.getDetailMsg());

@@ -9,6 +9,8 @@
 //   model_names        (M,)   string    index -> ModelResult::name
 //   model              (N,)   int32     index into model_names
 //   episode            (N,)   int64     episode index in the evaluated split
+//   seq_len            (N,)   int64     evaluated sequence length T (eval.seq_lens) the
+//                                       query belongs to: memory_step == seq_len are Table 1's
 //   memory_step        (N,)   int64     t of the memory M_t that answered
 //   query_step         (N,)   int64     step of the query view
 //   pred_translation   (N,3)  float32   metres, frame of the query's reference
@@ -32,6 +34,7 @@ namespace chimera::trainer {
 // tensors any integer dtype, floating ones any floating dtype.
 struct PredictionBatch {
   torch::Tensor episode;      // (N,)
+  torch::Tensor seq_len;      // (N,)
   torch::Tensor memory_step;  // (N,)
   torch::Tensor query_step;   // (N,)
   torch::Tensor pred12;       // (N, 12): translation (3) then rotation row-major (9), as pose_errors takes
@@ -65,7 +68,7 @@ class PredictionsWriter {
 struct PredictionsTable {
   std::vector<std::string> model_names;
   std::vector<int32_t> model;
-  std::vector<int64_t> episode, memory_step, query_step;
+  std::vector<int64_t> episode, seq_len, memory_step, query_step;
   std::vector<float> pred_translation, pred_rotation;  // (N*3), (N*9) row-major
   std::vector<float> true_translation, true_rotation;  // (N*3), (N*9)
   std::vector<float> translation_error_m, rotation_error_deg;

@@ -57,11 +57,16 @@ const std::array<FigureSpec, 5>& figure_specs() {
        "the queries of the bin ending at `t'` answered from `M_t`; blank cells have no queries (paper Fig. 5)."},
       {"fig4_memory_stability.png",
        "Memory stability: normalized memory update norm `N_t = ‖M_t − M_{t−1}‖₁ / η`, `η = mean_t ‖M_t‖₁` per "
-       "episode, averaged over episodes (paper Fig. 8 left)."},
+       "episode, averaged over the episodes of the longest sequence length (paper Fig. 8 left). The recurrent "
+       "students (lines) are measured at every step of one rollout. The teacher (points) has no running memory: "
+       "its bottleneck `B̃_t` is recomputed from the whole prefix `o_1..o_t`, so its `N_t = ‖B̃_t − B̃_{t−1}‖₁ / η` "
+       "compares the bottlenecks of two prefixes one frame apart, at the memory grid steps only, with `η` the mean "
+       "`‖B̃‖₁` of those prefixes. It says how much one more frame changes what the teacher summarizes, the target "
+       "the distilled student's `M_t` is trained to follow."},
       {"fig5_token_change_histogram.png",
        "Specialization of memory tokens: histogram of each token's change accumulated over a trajectory, "
        "normalized by the total change of all tokens (uniform updating puts every token at `1/B`; paper Fig. 8 "
-       "right)."},
+       "right). Students only: the teacher's bottleneck tokens are not a trajectory one can sum over."},
   }};
   return specs;
 }
@@ -163,7 +168,7 @@ std::string report_markdown(const EvalResults& r, const std::string& figures_dir
     if (m->encoded_length.steps.empty()) none.push_back("encoded length");
     if (m->matrix.cells.empty()) none.push_back("accuracy matrix");
     if (m->stability.steps.empty()) none.push_back("N_t");
-    if (m->stability.token_change_counts.empty()) none.push_back("token change");
+    if (m->stability.token_change_counts.empty() && m->kind != ModelKind::kTeacher) none.push_back("token change");
     if (none.empty()) continue;
     missing << "- " << cell(m->name) << ": ";
     for (size_t i = 0; i < none.size(); ++i) missing << (i ? ", " : "") << none[i];

@@ -11,7 +11,7 @@
 //     "query_age": {"memory_step": 800, "query_step_edges": [..n+1], "bins": [ACC x n]},
 //     "encoded_length": {"steps": [..n], "accuracy": [ACC x n]},
 //     "matrix": {"memory_steps": [..m], "query_step_edges": [..n+1], "cells": [[ACC x n] x m]},
-//     "stability": {"steps": [..T], "normalized_update_norm": [..T], "episodes", "tokens",
+//     "stability": {"sampling": "every_step|prefixes", "steps": [..T], "normalized_update_norm": [..T], "episodes", "tokens",
 //                   "token_change_edges": [..k+1], "token_change_counts": [..k], "token_change_episodes"}
 //   }]
 // }
@@ -87,7 +87,8 @@ json model_to_json(const ModelResult& m) {
       {"matrix",
        {{"memory_steps", m.matrix.memory_steps}, {"query_step_edges", m.matrix.query_step_edges}, {"cells", cells}}},
       {"stability",
-       {{"steps", s.steps},
+       {{"sampling", s.sampling},
+        {"steps", s.steps},
         {"normalized_update_norm", s.normalized_update_norm},
         {"episodes", s.episodes},
         {"tokens", s.tokens},
@@ -139,6 +140,10 @@ ModelResult model_from_json(const json& j) {
 
   const auto& st = j.at("stability");
   auto& s = m.stability;
+  s.sampling = st.value("sampling", std::string("every_step"));  // absent in files written before it existed
+  if (s.sampling != "every_step" && s.sampling != "prefixes")
+    throw std::invalid_argument("stability.sampling must be every_step or prefixes, not '" + s.sampling +
+                                "'");
   s.steps = vec<int64_t>(st.at("steps"));
   s.normalized_update_norm = vec<double>(st.at("normalized_update_norm"));
   check_same_size(s.steps.size(), s.normalized_update_norm.size(), "stability N_t");

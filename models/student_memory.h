@@ -1,0 +1,134 @@
+#pragma once
+// The student's recurrent memory, whatever its architecture (`model.student.kind`):
+//   m   = init_memory(B)                 (B, state...)   the state M_0
+//   m   = update(m, õ_t)                 (B, state...)   M_t from M_{t-1} and õ_t only: O(1) in t
+//   tok = memory_tokens(m)               (B, S, Em)      what the pose decoder attends to
+//                                                        (Em a multiple of the decoder width D;
+//                                                        the decoder splits each token into Em/D)
+// The state is always ONE tensor whose shape never depends on t, so the training loops
+// (detach at bptt points, snapshots, CUDA-graph steps) treat every kind alike. Multi-part
+// states are packed into one flat tensor; each kind documents its views.
+//
+// Kinds (Table 1 of the paper; default sizes = the paper's memory sizes):
+//   kinaema  (B, S, E)       20 x 3072            = 61,440 values    models/kinaema.h
+//   gru      (B, H)          3072                 =  3,072           models/memories/gru_memory.h
+//   lru      (B, 2N) re|im   N = 1536 complex     =  3,072           models/memories/lru_memory.h
+//   xlstm    (B, C|n|m)      4 heads x 768 x 768  = 2,359,296 (C) + 3,072 (n) + 4 (m)
+//                                                                    models/memories/xlstm_memory.h
+//   moog     (B, S, E)       1024 x 512           = 524,288          models/memories/moog_memory.h
+//   ema      (B, S, E)       20 x 7680            = 153,600          models/memories/ema_memory.h
+//
+// Slot structure (distillation): kinds whose state is a bank of slots (kinaema, moog, ema)
+// expose it as (B, slots, slot_dim) through slot_view(); flat states (gru, lru, xlstm) have
+// none. A slot bank with as many slots as the teacher has bottleneck tokens can be distilled
+// (per slot, through a learned Linear(slot_dim -> teacher dim) when the widths differ); see
+// StudentModelImpl::distill_memory.
+#include <torch/torch.h>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "models/kinaema_options.h"
+
+namespace chimera::models {
+
+struct GruMemoryOptions {
+  int64_t hidden = 3072;  // H: the GRU hidden state is the memory
+};
+
+struct LruMemoryOptions {
+  int64_t state = 1536;    // N complex state dimensions = 2N real values
+  int64_t readout = 3072;  // width of the readout y = Re(C x) given to the decoder
+  double r_min = 0.9;      // eigenvalue moduli |λ| drawn in the ring [r_min, r_max] at init
+  double r_max = 0.999;
+  double max_phase = 6.283185307179586;  // eigenvalue phases drawn in [0, max_phase]
+};
+
+struct XlstmMemoryOptions {
+  int64_t heads = 4;
+  int64_t head_dim = 768;        // d_k = d_v: each head's matrix memory C is head_dim x head_dim
+  int64_t readout_queries = 20;  // learned queries per head that read C for the decoder
+  bool exp_forget = false;       // forget gate exp(f~) (true) or sigmoid(f~) (false)
+};
+
+struct MoogMemoryOptions {
+  int64_t tokens = 1024;  // S memory tokens
+  int64_t dim = 512;      // E token width
+  int64_t heads = 8;
+  int64_t layers = 1;  // predictor: pre-LN transformer blocks over the memory tokens
+  double mlp_ratio = 4.0;
+};
+
+struct EmaMemoryOptions {
+  int64_t slots = 20;  // S
+  int64_t dim = 7680;  // E
+};
+
+// Kinaema's fields are the base (so `options.memory.slots` etc. keep meaning Kinaema's
+// sizes, as `model.student.slots` does); the other kinds have their own sub-structs.
+struct StudentMemoryOptions : KinaemaOptions {
+  StudentMemoryOptions() = default;
+  StudentMemoryOptions(const KinaemaOptions& kinaema) : KinaemaOptions(kinaema) {}  // NOLINT: implicit on purpose
+
+  std::string kind = "kinaema";  // kinaema | gru | lru | xlstm | moog | ema
+  int64_t token_dim = 384;       // D, the decoder token width (StudentModel sets it from its decoder)
+  // Layout of õ_t = [P patches x patch_dim, odometry odom_dim] (MooG cuts it into P + 1 tokens).
+  int64_t obs_patches = 64;
+  int64_t obs_patch_dim = 64;
+  int64_t obs_odom_dim = 64;
+  GruMemoryOptions gru;
+  LruMemoryOptions lru;
+  XlstmMemoryOptions xlstm;
+  MoogMemoryOptions moog;
+  EmaMemoryOptions ema;
+};
+
+// Shapes of a memory, known from its options alone (nothing is allocated).
+struct StudentMemoryShape {
+  std::vector<int64_t> state;  // per-sample state shape: init_memory(B) is (B, state...)
+  int64_t values = 0;          // values carried from step to step = prod(state)
+  int64_t tokens = 0;          // memory_tokens(): (B, tokens, token_dim)
+  int64_t token_dim = 0;       //   token_dim is a multiple of the decoder width D
+  int64_t slots = 0;           // slot bank (B, slots, slot_dim); 0 = flat state, no slots
+  int64_t slot_dim = 0;
+};
+
+class StudentMemoryImpl : public torch::nn::Module {
+ public:
+  ~StudentMemoryImpl() override = default;
+
+  // M_0 for a batch: (B, state...) (may be an expanded view; do not write into it).
+  virtual torch::Tensor init_memory(int64_t batch) const = 0;
+  // memory (B, state...), obs_token (B, obs_dim) -> (B, state...)
+  virtual torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token) = 0;
+  // memory (B, state...) -> (B, tokens, token_dim) for the pose decoder
+  virtual torch::Tensor memory_tokens(const torch::Tensor& memory) = 0;
+  torch::Tensor forward(const torch::Tensor& memory, const torch::Tensor& obs_token) {
+    return update(memory, obs_token);
+  }
+
+  const StudentMemoryShape& shape() const { return shape_; }
+  int64_t memory_values() const { return shape_.values; }
+  // memory (B, state...) -> (B, slots, slot_dim); undefined for flat states.
+  torch::Tensor slot_view(const torch::Tensor& memory) const;
+  // Checks memory (B, state...) and returns B; `who` names the caller in the message.
+  int64_t check_memory(const torch::Tensor& memory, const char* who) const;
+  // Checks obs_token (B, obs_dim).
+  void check_obs(const torch::Tensor& obs_token, int64_t batch, int64_t obs_dim, const char* who) const;
+
+ protected:
+  StudentMemoryShape shape_;
+};
+
+// Width of the decoder tokens made from memory tokens of width E: E itself when it is a
+// multiple of the decoder width D (the decoder splits it), else D through a learned
+// Linear(E -> D) (registered as `to_tokens` by the memories that need it).
+inline int64_t mapped_token_dim(int64_t e, int64_t d) { return e % d == 0 ? e : d; }
+
+// Every kind, in Table 1 order after Kinaema.
+const std::vector<std::string>& student_memory_kinds();
+// Throws std::invalid_argument naming the allowed kinds when `kind` is not one of them.
+void check_student_memory_kind(const std::string& kind);
+
+}  // namespace chimera::models

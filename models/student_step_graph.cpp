@@ -1,0 +1,200 @@
+#include "models/student_step_graph.h"
+
+#include <ATen/autocast_mode.h>
+
+#include <optional>
+
+#ifdef CHIMERA_HAS_CUDA
+#include <ATen/cuda/CUDAContext.h>
+#include <ATen/cuda/CUDAGraph.h>
+#include <c10/cuda/CUDAGuard.h>
+#endif
+
+namespace chimera::models {
+namespace {
+
+// bf16 autocast on CUDA for a scope (the models library cannot use trainer/autocast.h); the
+// autocast weight cache is off, so a captured graph never refers to cached casts.
+class StepAutocast {
+ public:
+  StepAutocast(bool on, bool cache) : on_(on) {
+    if (!on_) return;
+    prev_enabled_ = at::autocast::is_autocast_enabled(c10::DeviceType::CUDA);
+    prev_dtype_ = at::autocast::get_autocast_dtype(c10::DeviceType::CUDA);
+    prev_cache_ = at::autocast::is_autocast_cache_enabled();
+    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, true);
+    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, at::kBFloat16);
+    at::autocast::set_autocast_cache_enabled(cache);
+  }
+  ~StepAutocast() {
+    if (!on_) return;
+    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, prev_enabled_);
+    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, prev_dtype_);
+    at::autocast::set_autocast_cache_enabled(prev_cache_);
+    at::autocast::clear_cache();
+  }
+
+ private:
+  bool on_;
+  bool prev_enabled_ = false, prev_cache_ = true;
+  at::ScalarType prev_dtype_ = at::kBFloat16;
+};
+
+}  // namespace
+
+struct StudentStepGraph::State {
+  StudentModel model{nullptr};
+  StudentStepGraphOptions options;
+  torch::Device device{torch::kCPU};
+  bool autocast = false;
+  bool graphed = false;
+  // Static buffers (graph inputs/outputs); on the eager path they hold the last values.
+  torch::Tensor input, odometry, goals, memory, pose;
+#ifdef CHIMERA_HAS_CUDA
+  std::unique_ptr<at::cuda::CUDAGraph> graph;
+#endif
+
+  // The step on the static buffers: memory <- update(memory, obs(input)); pose <- decode.
+  void body() {
+    torch::NoGradGuard no_grad;
+    const auto obs = options.encode_frame ? model->obs_encoder_->forward(input, odometry) : input;
+    const auto next = model->update(memory, obs);
+    memory.copy_(next);
+    if (options.queries > 0) pose.copy_(model->decode(memory, goals));
+  }
+};
+
+StudentStepGraph::StudentStepGraph(StudentModel model, const StudentStepGraphOptions& options,
+                                   const torch::Device& device)
+    : s_(std::make_unique<State>()) {
+  TORCH_CHECK(options.batch > 0 && options.queries >= 0 && options.warmup >= 0,
+              "StudentStepGraph: batch > 0, queries >= 0, warmup >= 0");
+  auto& s = *s_;
+  s.model = std::move(model);
+  s.options = options;
+  s.device = device;
+  s.autocast = options.bf16 && device.is_cuda();
+  const auto& mo = s.model->options;
+  const int64_t b = options.batch, side = mo.obs.vit.image_size;
+  // Static buffers in the model's parameter dtype (autocast casts inside).
+  const auto dtype = s.model->parameters().front().scalar_type();
+  const auto f = torch::TensorOptions().device(device).dtype(dtype);
+  s.input = options.encode_frame ? torch::zeros({b, 3, side, side}, f) : torch::zeros({b, mo.obs.out_dim()}, f);
+  if (options.encode_frame) s.odometry = torch::zeros({b, mo.obs.odom_in}, f);
+  if (options.queries > 0) s.goals = torch::zeros({b, options.queries, 3, side, side}, f);
+  s.memory = s.model->init_memory(b).to(f).clone();
+  {
+    // Output dtypes follow the model (bf16 under autocast): one eager step decides them.
+    StepAutocast autocast(s.autocast, /*cache=*/false);
+    torch::NoGradGuard no_grad;
+    const auto obs = options.encode_frame ? s.model->obs_encoder_->forward(s.input, s.odometry) : s.input;
+    const auto next = s.model->update(s.memory, obs);
+    s.memory = torch::empty_like(next).copy_(s.model->init_memory(b));
+    if (options.queries > 0) s.pose = torch::empty_like(s.model->decode(next, s.goals));
+  }
+#ifdef CHIMERA_HAS_CUDA
+  if (device.is_cuda() && options.use_graph) {
+    const c10::cuda::CUDAGuard device_guard(device);
+    torch::cuda::synchronize(device.index());
+    auto side_stream = at::cuda::getStreamFromPool(/*isHighPriority=*/false, device.index());
+    {
+      const c10::cuda::CUDAStreamGuard stream_guard(side_stream);
+      StepAutocast autocast(s.autocast, /*cache=*/false);
+      for (int64_t i = 0; i < options.warmup; ++i) s.body();
+      side_stream.synchronize();
+      s.graph = std::make_unique<at::cuda::CUDAGraph>();
+      s.graph->capture_begin();
+      s.body();
+      s.graph->capture_end();
+    }
+    torch::cuda::synchronize(device.index());
+    s.graphed = true;
+    s.memory.copy_(s.model->init_memory(b));
+  }
+#endif
+}
+
+StudentStepGraph::~StudentStepGraph() = default;
+
+void StudentStepGraph::reset(const torch::Tensor& memory) {
+  TORCH_CHECK(memory.sizes() == s_->memory.sizes(), "StudentStepGraph::reset: memory must be ", s_->memory.sizes(),
+              ", got ", memory.sizes());
+  torch::NoGradGuard no_grad;
+  s_->memory.copy_(memory, /*non_blocking=*/true);
+}
+
+const torch::Tensor& StudentStepGraph::step(const torch::Tensor& input, const torch::Tensor& odometry,
+                                            const torch::Tensor& goals) {
+  auto& s = *s_;
+  torch::NoGradGuard no_grad;
+  TORCH_CHECK(input.sizes() == s.input.sizes(), "StudentStepGraph::step: input must be ", s.input.sizes(), ", got ",
+              input.sizes());
+  s.input.copy_(input, /*non_blocking=*/true);
+  if (s.options.encode_frame) {
+    TORCH_CHECK(odometry.defined() && odometry.sizes() == s.odometry.sizes(), "StudentStepGraph::step: odometry must be ",
+                s.odometry.sizes());
+    s.odometry.copy_(odometry, true);
+  }
+  if (s.options.queries > 0) {
+    TORCH_CHECK(goals.defined() && goals.sizes() == s.goals.sizes(), "StudentStepGraph::step: goals must be ",
+                s.goals.sizes());
+    s.goals.copy_(goals, true);
+  }
+#ifdef CHIMERA_HAS_CUDA
+  if (s.graphed) {
+    s.graph->replay();
+    return s.options.queries > 0 ? s.pose : s.memory;
+  }
+#endif
+  StepAutocast autocast(s.autocast, /*cache=*/true);
+  s.body();
+  return s.options.queries > 0 ? s.pose : s.memory;
+}
+
+const torch::Tensor& StudentStepGraph::memory() const { return s_->memory; }
+bool StudentStepGraph::graphed() const { return s_->graphed; }
+const StudentStepGraphOptions& StudentStepGraph::options() const { return s_->options; }
+
+// ---- rollouts ---------------------------------------------------------------------------
+
+StudentRollout::StudentRollout(StudentModel model, const torch::Device& device, bool bf16, bool use_graph)
+    : model_(std::move(model)), device_(device), bf16_(bf16), use_graph_(use_graph) {}
+
+StudentRollout::~StudentRollout() = default;
+
+StudentStepGraph& StudentRollout::graph_for(int64_t batch) {
+  auto it = graphs_.find(batch);
+  if (it == graphs_.end()) {
+    StudentStepGraphOptions o;
+    o.batch = batch;
+    o.bf16 = bf16_;
+    o.use_graph = use_graph_;
+    it = graphs_.emplace(batch, std::make_unique<StudentStepGraph>(model_, o, device_)).first;
+  }
+  return *it->second;
+}
+
+std::vector<torch::Tensor> StudentRollout::run(const torch::Tensor& obs, const torch::Tensor& memory0,
+                                               int64_t keep_every) {
+  TORCH_CHECK(obs.dim() == 3, "StudentRollout: obs must be (B, T, obs_dim), got ", obs.sizes());
+  TORCH_CHECK(keep_every >= 1, "StudentRollout: keep_every must be >= 1");
+  auto& g = graph_for(obs.size(0));
+  g.reset(memory0);
+  const int64_t t_len = obs.size(1);
+  std::vector<torch::Tensor> out = {g.memory().clone()};
+  for (int64_t t = 0; t < t_len; ++t) {
+    const auto& m = g.step(obs.select(1, t));
+    if ((t + 1) % keep_every == 0 || t + 1 == t_len) out.push_back(m.clone());
+  }
+  return out;
+}
+
+torch::Tensor StudentRollout::final_memory(const torch::Tensor& obs, const torch::Tensor& memory0) {
+  TORCH_CHECK(obs.dim() == 3, "StudentRollout: obs must be (B, T, obs_dim), got ", obs.sizes());
+  auto& g = graph_for(obs.size(0));
+  g.reset(memory0);
+  for (int64_t t = 0; t < obs.size(1); ++t) g.step(obs.select(1, t));
+  return g.memory().clone();
+}
+
+}  // namespace chimera::models

@@ -1,0 +1,122 @@
+"""`chimera bench` model cases and the PyTorch-eager reference (issue 11), on the CPU at tiny sizes.
+
+These check that every case runs and prints valid JSON with the documented fields — not the
+timings (benchmarks never assert times). The reference models (bench/reference/chimera_ref.py)
+must have exactly our parameter counts: at paper sizes (counted on the meta device, nothing
+allocated) and at the tiny config against `chimera info`.
+"""
+import json
+import sys
+
+import pytest
+
+from conftest import SOURCE_DIR, run_chimera
+
+sys.path.insert(0, str(SOURCE_DIR / "bench" / "reference"))
+import bench_reference  # noqa: E402
+import yaml  # noqa: E402
+
+TINY = SOURCE_DIR / "configs" / "tiny.yaml"
+COMMON = ["--config", TINY, "--device", "cpu", "--repeats", "2", "--warmup", "1", "--json"]
+BASE_FIELDS = {"case", "device", "dtype", "repeats", "warmup", "median_ms"}
+
+
+def bench(case, *extra):
+    r = run_chimera("bench", case, *COMMON, *extra, timeout=300)
+    assert r.returncode == 0, r.stderr + r.stdout
+    records = json.loads(r.stdout)
+    assert isinstance(records, list) and records
+    return records
+
+
+def check(records, case, fields):
+    mine = [r for r in records if r["case"] == case]
+    assert mine, records
+    for r in mine:
+        missing = (BASE_FIELDS | set(fields)) - set(r)
+        assert not missing, f"{case}: missing {missing} in {r}"
+        assert r["device"].startswith("cpu") and r["dtype"] == "float32"
+        assert r["median_ms"] > 0
+    return mine
+
+
+def test_reference_parameter_counts_at_paper_size():
+    counts = bench_reference.count_params({}, meta=True)
+    assert counts == {"student": 584117900, "teacher": 862208600}
+
+
+def test_reference_parameter_counts_match_chimera_info_at_tiny_size():
+    r = run_chimera("info", "--config", TINY, "--json")
+    assert r.returncode == 0, r.stderr
+    ours = json.loads(r.stdout)["params"]
+    theirs = bench_reference.count_params(yaml.safe_load(TINY.read_text()), meta=True)
+    assert theirs == {"student": ours["student"], "teacher": ours["teacher"]}
+
+
+def test_student_step():
+    records = bench("student-step", "--batch-sizes", "1,2")
+    mine = check(records, "student-step", {"variant", "graphed", "batch", "params", "weight_bytes", "hbm_limit_ms",
+                                           "bandwidth_Bps", "sdpa_kernel_memory", "peak_mem_bytes"})
+    assert {(r["variant"], r["batch"]) for r in mine} == {("eager", 1), ("eager", 2), ("graph", 1), ("graph", 2)}
+    for r in mine:
+        assert r["graphed"] == 0  # no CUDA graph on the CPU: the eager fallback
+        assert r["hbm_limit_ms"] == pytest.approx(1e3 * r["weight_bytes"] / 3.35e12, rel=1e-4)
+        assert r["weight_bytes"] == 4 * r["params"]  # float32 on the CPU
+
+
+def test_student_step_bandwidth_flag():
+    records = bench("student-step", "--batch-sizes", "1", "--no-graph", "--bandwidth", "1e12")
+    (r,) = check(records, "student-step", {"hbm_limit_ms"})
+    assert r["variant"] == "eager"
+    assert r["hbm_limit_ms"] == pytest.approx(1e3 * r["weight_bytes"] / 1e12, rel=1e-4)
+
+
+def test_teacher_train():
+    records = bench("teacher-train", "--batch-sizes", "2", "--lengths", "4,8", "--queries", "2",
+                    "--peak-flops", "1e12")
+    mine = check(records, "teacher-train", {"batch", "T", "seq_per_s", "tokens_per_s", "flops_per_step", "mfu",
+                                            "peak_flops", "sdpa_kernel_transformer", "peak_mem_bytes"})
+    assert [r["T"] for r in mine] == [4, 8]
+    for r in mine:
+        assert r["peak_flops"] == 1e12 and r["mfu"] > 0
+        assert r["tokens_per_s"] == pytest.approx(r["seq_per_s"] * r["T"], rel=1e-4)
+    assert mine[1]["flops_per_step"] > mine[0]["flops_per_step"]
+
+
+def test_student_train():
+    records = bench("student-train", "--batch-sizes", "2", "--lengths", "3", "--queries", "2")
+    (r,) = check(records, "student-train", {"batch", "T", "segments", "steps", "queries_per_segment", "seq_per_s",
+                                            "frames_per_s", "mfu", "peak_mem_bytes", "loss"})
+    assert r["segments"] == 4 and r["steps"] == 12 and r["queries_per_segment"] == 2
+
+
+def test_scaling():
+    records = bench("scaling", "--lengths", "4,8,16")
+    mine = check(records, "scaling", {"model", "batch", "T", "per_step_ms", "peak_mem_bytes"})
+    assert sorted((r["model"], r["T"]) for r in mine) == sorted(
+        (m, t) for m in ("student", "teacher") for t in (4, 8, 16))
+
+
+@pytest.mark.parametrize("case,extra", [
+    ("student-step", ["--batch-sizes", "1"]),
+    ("teacher-train", ["--batch-sizes", "2", "--lengths", "4", "--queries", "2"]),
+    ("student-train", ["--batch-sizes", "2", "--lengths", "2", "--queries", "2"]),
+])
+def test_reference_ratio(case, extra):
+    records = bench(case, *extra, "--reference")
+    ours = [r for r in records if r["case"] == case]
+    theirs = [r for r in records if r["case"] == case + "/reference"]
+    assert ours and theirs
+    for r in theirs:
+        assert r["implementation"] == "pytorch-eager" and r["median_ms"] > 0 and r["device"].startswith("cpu")
+    for r in ours:
+        assert r["ref_median_ms"] > 0
+        assert r["ratio_ours_over_ref"] == pytest.approx(r["median_ms"] / r["ref_median_ms"], rel=1e-4)
+        assert r["speedup_vs_ref"] == pytest.approx(1 / r["ratio_ours_over_ref"], rel=1e-4)
+    # The same parameter count on both sides.
+    assert {r["params"] for r in ours} == {r["params"] for r in theirs}
+
+
+def test_reference_refuses_other_cases():
+    r = run_chimera("bench", "scaling", "--config", TINY, "--device", "cpu", "--reference")
+    assert r.returncode == 2 and "--reference" in r.stderr

@@ -1,0 +1,104 @@
+// `chimera bench student-train`: one distillation step of the student, through the very
+// function `chimera distill` runs (trainer::distill_step, trainer/distill_stage.h): N =
+// distill.segments segments of T frames each (--lengths, default 200), batch --batch-sizes
+// (default train.batch_size = 32), --queries query images per segment end (default 16),
+// λ = distill.weight; the bottleneck targets B̃ are precomputed, as the teacher-target cache
+// supplies them (random tensors of the right shape: this is about time). The synthetic batch is
+// already on the device (host->device copies are excluded, as in bench/reference; the loader's
+// are pinned and asynchronous). Forward + backward of the whole rollout, memory detached every
+// distill.bptt steps (0 = at each segment end), each piece back-propagated when complete; no
+// optimizer step.
+//
+// FLOPs per sequence: N*T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
+// training = 3 x forward. MFU against --peak-flops.
+#include <torch/torch.h>
+
+#include "data/batch.h"
+#include "launch/local_communicator.h"
+#include "models/model_stats.h"
+#include "trainer/bench/bench_util.h"
+#include "trainer/distill_stage.h"
+#include "trainer/model_factory.h"
+
+namespace chimera::bench {
+namespace {
+
+void measure(const BenchArgs& args, const torch::Device& device, Report& report) {
+  torch::manual_seed(0);
+  auto student = make_student(args.config, /*load_weights=*/false);
+  student->to(device);
+  student->train();
+  const bool bf16 = uses_bf16(args, device);
+  const auto& o = student->options;
+  const int64_t side = o.obs.vit.image_size, q = args.queries, n = args.config.distill.segments;
+  const int64_t bptt = args.config.distill.bptt;
+  const auto f = torch::TensorOptions().device(device);
+  launch::LocalCommunicator comm(device.type());
+  trainer::DistillStepContext ctx{student, &args.config, device, args.config.distill.weight, /*reducer=*/nullptr,
+                                  &comm};
+  for (int64_t b : or_default(args.batch_sizes, {args.config.train.batch_size})) {
+    for (int64_t t : or_default(args.lengths, {200})) {
+      const int64_t total = n * t;
+      data::Batch batch;
+      batch.length = total;
+      batch.rgb = torch::randn({b, total, 3, side, side}, f);
+      batch.odometry = torch::randn({b, total, 7}, f);
+      std::vector<int64_t> ends;
+      for (int64_t k = 1; k <= n; ++k) {
+        data::QuerySet qs;
+        qs.step = k * t - 1;
+        qs.images = torch::randn({b, q, 3, side, side}, f);
+        qs.translation = torch::randn({b, q, 3}, f);
+        qs.rotation = torch::randn({b, q, 3, 3}, f);
+        qs.valid = torch::ones({b, q}, torch::kBool);  // on the host, as the loader gives it
+        batch.queries.push_back(qs);
+        ends.push_back(k * t);
+      }
+      // B̃ per segment end, as read from the cache (float32 on the device).
+      const auto targets = ctx.weight > 0 ? torch::randn({n, b, o.memory.slots, o.memory.dim}, f) : torch::Tensor();
+      torch::Tensor loss;
+      auto step = [&] {
+        student->zero_grad(/*set_to_none=*/true);
+        loss = trainer::distill_step(ctx, batch, ends, targets).loss;
+      };
+      reset_peak_memory(device);
+      const auto samples = time_ms(args, device, step);
+      const double med = median(samples), sec = med * 1e-3;
+      const double per_seq = 3.0 * (static_cast<double>(total) * (models::observation_encoder_flops(o.obs) +
+                                                                  models::kinaema_update_flops(o.memory)) +
+                                    static_cast<double>(n) * models::pose_decoder_flops(o.decoder, o.memory.slots, q));
+      const double flops = per_seq * static_cast<double>(b);
+      add_record(report, "student-train", args, device)
+          .set("batch", b)
+          .set("T", t)
+          .set("segments", n)
+          .set("steps", total)
+          .set("queries_per_segment", q)
+          .set("bptt", bptt)
+          .set("image_size", side)
+          .set("params", models::count_parameters(*student))
+          .set("median_ms", med)
+          .set("min_ms", *std::min_element(samples.begin(), samples.end()))
+          .set("seq_per_s", sec > 0 ? static_cast<double>(b) / sec : 0.0)
+          .set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
+          .set("flops_per_step", flops)
+          .set("tflops", sec > 0 ? flops / sec / 1e12 : 0.0)
+          .set("peak_flops", args.peak_flops)
+          .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0)
+          .set("sdpa_kernel_memory", sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots,
+                                                     o.memory.dim / o.memory.heads))
+          .set("peak_mem_bytes", peak_memory_bytes(device))
+          .set("loss", loss.item<double>());
+    }
+  }
+}
+
+}  // namespace
+
+void bench_student_train(const BenchArgs& args, Report& report) {
+  const auto device = bench_device(args);
+  measure(args, device, report);
+  if (args.reference) run_reference("student-train", args, device, report);
+}
+
+}  // namespace chimera::bench

@@ -1,0 +1,99 @@
+// `chimera bench teacher-train`: throughput of one teacher training step (forward + backward,
+// L_RPE + L_MIM, no optimizer step) at batch 32 (--batch-sizes; default train.batch_size) and
+// T in {100, 200, 400} (--lengths), with train.queries (--queries) query images per sequence, on
+// random inputs of the configured sizes. Reports sequences/s, tokens/s (frames/s) and MFU.
+//
+// FLOPs (models/model_stats.h counts the matrix products of one forward, multiply-add = 2):
+//   per sequence: T * observation_encoder + history_transformer(T) + pose_decoder(S tokens, Q)
+//                 + Q * vit (the goal encoder again, with the MIM mask) + mim_head(P, S, Q),
+//   training = 3 x forward (backward = 2 x forward: input and weight gradients).
+// MFU = training FLOPs / time / --peak-flops (default 989e12, H100 SXM dense bf16).
+#include <torch/torch.h>
+
+#include "models/losses.h"
+#include "models/model_stats.h"
+#include "trainer/autocast.h"
+#include "trainer/bench/bench_util.h"
+#include "trainer/model_factory.h"
+
+namespace chimera::bench {
+
+double teacher_train_flops_per_sequence(const models::TeacherModelOptions& o, int64_t frames, int64_t queries) {
+  const int64_t memory_tokens = o.transformer.bottleneck ? o.transformer.tokens : frames;
+  const double forward = static_cast<double>(frames) * models::observation_encoder_flops(o.obs) +
+                         models::history_transformer_flops(o.transformer, frames) +
+                         models::pose_decoder_flops(o.decoder, memory_tokens, queries) +
+                         static_cast<double>(queries) * models::vit_flops(o.decoder.goal_encoder) +
+                         models::mim_head_flops(o.mim, o.decoder.goal_encoder.num_patches(), memory_tokens, queries);
+  return 3.0 * forward;
+}
+
+namespace {
+
+void measure(const BenchArgs& args, const torch::Device& device, Report& report) {
+  const bool bf16 = uses_bf16(args, device);
+  torch::manual_seed(0);
+  auto teacher = make_teacher(args.config, /*load_weights=*/false);
+  teacher->to(device);
+  teacher->train();
+  const auto& o = teacher->options;
+  const int64_t side = o.obs.vit.image_size, q = args.queries, patch = o.decoder.goal_encoder.patch_size;
+  const auto f = torch::TensorOptions().device(device);
+  for (int64_t b : or_default(args.batch_sizes, {args.config.train.batch_size})) {
+    for (int64_t t : or_default(args.lengths, {100, 200, 400})) {
+      const auto images = torch::randn({b, t, 3, side, side}, f), odometry = torch::randn({b, t, 7}, f);
+      const auto goals = torch::randn({b, q, 3, side, side}, f), target = torch::randn({b, q, 12}, f);
+      const auto valid = torch::ones({b, q}, f.dtype(torch::kBool));
+      const auto mask = teacher->mim_mask(goals);
+      auto step = [&] {
+        teacher->zero_grad(/*set_to_none=*/true);
+        torch::Tensor loss;
+        {
+          trainer::AutocastGuard autocast(device, bf16);
+          const auto obs = teacher->encode_frames(images, odometry);
+          const auto memory = teacher->memory(obs);
+          const auto rpe = models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
+          const auto mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
+          loss = rpe + mim;
+        }
+        loss.backward();
+      };
+      reset_peak_memory(device);
+      const auto samples = time_ms(args, device, step);
+      const double med = median(samples), sec = med * 1e-3;
+      const double flops = teacher_train_flops_per_sequence(o, t, q) * static_cast<double>(b);
+      const int64_t tokens = t + (o.transformer.bottleneck ? o.transformer.tokens : 0);
+      add_record(report, "teacher-train", args, device)
+          .set("batch", b)
+          .set("T", t)
+          .set("queries", q)
+          .set("image_size", side)
+          .set("dim", o.transformer.dim)
+          .set("layers", o.transformer.layers)
+          .set("params", models::count_parameters(*teacher))
+          .set("median_ms", med)
+          .set("min_ms", *std::min_element(samples.begin(), samples.end()))
+          .set("seq_per_s", sec > 0 ? static_cast<double>(b) / sec : 0.0)
+          .set("tokens_per_s", sec > 0 ? static_cast<double>(b * t) / sec : 0.0)
+          .set("flops_per_step", flops)
+          .set("tflops", sec > 0 ? flops / sec / 1e12 : 0.0)
+          .set("peak_flops", args.peak_flops)
+          .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0)
+          .set("sdpa_kernel_transformer", sdpa_kernel_for(device, bf16, b, o.transformer.heads, tokens,
+                                                          o.transformer.dim / o.transformer.heads))
+          .set("sdpa_kernel_vit", sdpa_kernel_for(device, bf16, 1, o.obs.vit.heads, 1 + o.obs.vit.num_patches(),
+                                                  o.obs.vit.embed_dim / o.obs.vit.heads))
+          .set("peak_mem_bytes", peak_memory_bytes(device));
+    }
+  }
+}
+
+}  // namespace
+
+void bench_teacher_train(const BenchArgs& args, Report& report) {
+  const auto device = bench_device(args);
+  measure(args, device, report);
+  if (args.reference) run_reference("teacher-train", args, device, report);
+}
+
+}  // namespace chimera::bench

@@ -1,0 +1,23 @@
+#pragma once
+// `chimera cache verify PATH`: checks a teacher-target cache against its
+// manifest — every shard present, of the recorded size and sha256, readable,
+// with targets of the recorded dtype and shape, row and episode counts as
+// recorded, an index sorted and without repeats that holds exactly the plan's
+// ends of every episode, the shards' episodes covering the data set once, and
+// every target finite. Each problem is one line naming the file.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace chimera::trainer::cache {
+
+struct VerifyReport {
+  std::vector<std::string> problems;  // empty = valid
+  std::vector<std::string> notes;     // harmless oddities (stray files, a leftover build folder)
+  int64_t shards = 0, targets = 0, episodes = 0, bytes = 0;
+  bool ok() const { return problems.empty(); }
+};
+
+VerifyReport verify_cache(const std::filesystem::path& dir);
+
+}  // namespace chimera::trainer::cache
