@@ -77,8 +77,8 @@ CacheIdentity wanted_identity(const config::Config& config, data::EpisodeDataset
   id.plan = PlanRecord::of(
       SegmentPlan(config.distill.min_len, config.distill.max_len, config.distill.segments, config.cache.stride));
   id.dtype = parse_dtype(config.cache.dtype);
-  id.slots = config.model.student.slots;
-  id.dim = config.model.student.dim;
+  id.slots = config.model.teacher.tokens;  // B~ is the teacher's bottleneck, whatever the student
+  id.dim = config.model.teacher.dim;
   return id;
 }
 

@@ -13,6 +13,7 @@
 #include "launch/rank_zero.h"
 #include "launch/world.h"
 #include "models/pose.h"
+#include "models/student_step_graph.h"
 #include "trainer/eval/memory_stability.h"
 #include "trainer/eval/predictions_h5.h"
 #include "trainer/eval/report.h"
@@ -33,6 +34,9 @@ struct LoadedModel {
   ModelResult result;  // name, kind, path, sha, memory size
   models::TeacherModel teacher{nullptr};
   models::StudentModel student{nullptr};
+  // The student's recurrent rollout: one CUDA graph per step on GPU (launch-free replay),
+  // the same eager update elsewhere. fp32, like the rest of eval.
+  std::shared_ptr<models::StudentRollout> rollout;
 };
 
 LoadedModel load_model(const std::string& path, const torch::Device& device) {
@@ -59,9 +63,11 @@ LoadedModel load_model(const std::string& path, const torch::Device& device) {
     checkpoint.load_module("student", *model.student);
     model.student->to(device);
     model.student->eval();
-    const bool distilled = stored.distill.weight > 0;
+    // Other memory kinds (GRU, LRU, ...) sort with the undistilled baselines.
+    const bool distilled = stored.distill.weight > 0 && student_distillable(stored);
     model.result.kind = distilled ? ModelKind::kChimera : ModelKind::kKinaema;
-    model.result.name = distilled ? "Chimera (ours)" : "Kinaema";
+    model.result.name = student_display_name(stored);
+    model.rollout = std::make_shared<models::StudentRollout>(model.student, device, /*bf16=*/false);
     model.result.memory_values = model.student->memory_values();
   } else {
     throw std::invalid_argument(dir.string() + ": holds neither a teacher nor a student");
@@ -134,9 +140,8 @@ EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, con
   }
   const int64_t length = images.size(1);
   const auto obs = model.student->encode_frames(images, odometry);  // (1, T, D)
-  std::vector<torch::Tensor> trajectory = {model.student->init_memory(1)};
-  for (int64_t t = 0; t < length; ++t) trajectory.push_back(model.student->update(trajectory.back(), obs.select(1, t)));
-  const auto all = torch::cat(trajectory);  // (T + 1, S, E)
+  TORCH_CHECK(obs.size(1) == length, "eval: ", obs.size(1), " observation tokens for ", length, " frames");
+  const auto all = torch::cat(model.rollout->run(obs, model.student->init_memory(1)));  // (T + 1, S, E)
   out.at_grid = all.index_select(0, torch::tensor(grid, torch::kInt64).to(all.device()));
   if (stability) out.trajectory = all;
   return out;
