@@ -134,19 +134,25 @@ TEST(Sdpa, FlashKernelEqualsMath_CUDA) {
   const auto f = torch::TensorOptions().device(torch::kCUDA).dtype(torch::kBFloat16);
   const auto q = torch::randn({2, 24, 220, 128}, f), k = torch::randn({2, 24, 220, 128}, f),
              v = torch::randn({2, 24, 220, 128}, f);
-  // Unmasked bf16 attention picks the flash kernel by default.
+  // Unmasked bf16 attention picks a fused kernel: flash, or cuDNN's, which PyTorch 2.11 prefers
+  // on an H100 for these shapes (seen 2026-12-12); never the math fallback.
   const int64_t choice = at::_fused_sdp_choice(q, k, v, {}, 0.0, false);
-  EXPECT_EQ(choice, static_cast<int64_t>(at::SDPBackend::flash_attention)) << "SDPA chose backend " << choice;
+  EXPECT_TRUE(choice == static_cast<int64_t>(at::SDPBackend::flash_attention) ||
+              choice == static_cast<int64_t>(at::SDPBackend::cudnn_attention))
+      << "SDPA chose backend " << choice;
   SdpBackends backends;
   backends.only(at::SDPBackend::flash_attention);
   const auto flash = attention(q, k, v);
   AttentionMask causal;
   causal.causal = true;
   const auto flash_causal = attention(q, k, v, causal);
+  backends.only(at::SDPBackend::cudnn_attention);
+  const auto cudnn = attention(q, k, v);
   backends.only(at::SDPBackend::math);
   const auto math = attention(q, k, v);
   const auto math_causal = attention(q, k, v, causal);
   EXPECT_LT(rel_error(flash, math), 1e-2);
+  EXPECT_LT(rel_error(cudnn, math), 1e-2);
   EXPECT_LT(rel_error(flash_causal, math_causal), 1e-2);
   // And through a whole LBHT forward (no lengths: the flash path) vs the math kernel.
   HistoryTransformerOptions o = testing::tiny_transformer_options();

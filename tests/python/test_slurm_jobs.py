@@ -88,20 +88,24 @@ class Cluster:
         """Polls until the job reaches one of `states` (or a final state), returns its record.
 
         A requeued job waits ~2 minutes for its BeginTime (SLURM's cool-down after
-        `scontrol requeue`); the test releases it at once with `scontrol update StartTime=now`,
-        what an admin would do, so the test stays short. The job script is not involved."""
+        `scontrol requeue`); the test releases it early with `scontrol update StartTime=now+5`,
+        what an admin would do, so the test stays short. Not at once: slurmd refuses to start a
+        job id again while the previous run's credential is still revoked ("Job credential
+        revoked", seen with a release 0.5 s after the requeue). The job script is not involved."""
         final = {"COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY",
                  "BOOT_FAIL", "DEADLINE", "PREEMPTED"}
         deadline = time.time() + timeout
         rec = {}
+        released = False
         while time.time() < deadline:
             rec = self.job(job_id)
             state = rec.get("JobState")
             if state in states or state in final:
                 return rec
-            if release_requeued and state == "PENDING" and rec.get("Reason") == "BeginTime" \
-                    and int(rec.get("Restarts", "0")) > 0:
-                self.run("scontrol", "update", f"JobId={job_id}", "StartTime=now", check=False)
+            if release_requeued and not released and state == "PENDING" \
+                    and rec.get("Reason") == "BeginTime" and int(rec.get("Restarts", "0")) > 0:
+                self.run("scontrol", "update", f"JobId={job_id}", "StartTime=now+5", check=False)
+                released = True
             time.sleep(0.5)
         raise AssertionError(f"job {job_id} still {rec.get('JobState')} after {timeout} s: {rec}\n"
                              f"{self.daemon_logs()}")
@@ -293,14 +297,18 @@ def check_preempted_and_resumed(work, job, out, steps, rec, name="chimera-teache
 
 
 # Long enough to be signalled mid-run after the first checkpoint (step 5), short enough to finish.
-PREEMPT_STEPS = 40
+PREEMPT_STEPS = 100  # long enough to still run when the signal comes, on an idle machine too
+# The tests signal only after the first checkpoint, when srun/mpirun and the ranks have long
+# installed their handlers: the batch shell may forward at once (the default 3 s grace is for
+# a signal during start-up, and would let a fast tiny job finish before it is forwarded).
+PREEMPT_ENV = {"CHIMERA_SIGNAL_DELAY_S": "0"}
 
 
 @pytest.mark.parametrize("how", ["--batch", "--full"])
 def test_preemption_checkpoints_requeues_and_resumes(cluster, work, how):
     out = work / "run-teacher"
     job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}",
-                 f"train.steps={PREEMPT_STEPS}")
+                 f"train.steps={PREEMPT_STEPS}", env=PREEMPT_ENV)
     wait_for(lambda: has_checkpoint(out), what="a first checkpoint")
     # What SLURM does 120 s before --time (--signal=B:USR1@120), or a preempting admin: --batch
     # signals the batch shell only (it forwards to the step); --full also srun and each task
@@ -315,7 +323,7 @@ def test_mpirun_inside_the_allocation_preempted_and_requeued(cluster, work):
     # requeue: the restarted job runs mpirun again in the new allocation.
     out = work / "run-teacher"
     job = submit(cluster, work, "train-teacher.sbatch", f"train.out={out}",
-                 f"train.steps={PREEMPT_STEPS}", env={"CHIMERA_LAUNCHER": "mpirun"})
+                 f"train.steps={PREEMPT_STEPS}", env={**PREEMPT_ENV, "CHIMERA_LAUNCHER": "mpirun"})
     wait_for(lambda: has_checkpoint(out), what="a first checkpoint")
     cluster.run("scancel", "--signal=USR1", "--batch", job)
     rec = cluster.wait(job, timeout=150)
