@@ -14,9 +14,10 @@
 // Times are medians over --repeats after warm-up, synchronized on CUDA.
 #include "trainer/bench/bench_cache.h"
 
+#include "trainer/bench/bench_util.h"
+
 #include <torch/torch.h>
 
-#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <thread>
@@ -37,41 +38,10 @@
 #include "trainer/segment_plan.h"
 #include "trainer/teacher_targets.h"
 
-#ifdef CHIMERA_HAS_CUDA
-#include <torch/cuda.h>
-#endif
-
 namespace chimera::bench {
 namespace {
 
 namespace fs = std::filesystem;
-
-void sync(const torch::Device& device) {
-#ifdef CHIMERA_HAS_CUDA
-  if (device.is_cuda()) torch::cuda::synchronize();
-#else
-  (void)device;
-#endif
-}
-
-std::vector<double> timed_ms(const BenchArgs& args, const torch::Device& device, const std::function<void()>& fn) {
-  std::vector<double> samples;
-  for (int r = 0; r < args.warmup + args.repeats; ++r) {
-    sync(device);
-    const auto t0 = std::chrono::steady_clock::now();
-    fn();
-    sync(device);
-    if (r >= args.warmup) {
-      samples.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    }
-  }
-  return samples;
-}
-
-std::string device_label(const torch::Device& device) {
-  if (device.is_cuda()) return "cuda:" + std::to_string(device.index());
-  return "cpu (" + std::to_string(torch::get_num_threads()) + " threads)";
-}
 
 // A batch as data::BatchBuilder makes it for the distiller (random pixels and poses).
 data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q) {
@@ -144,8 +114,8 @@ void write_random_cache(const fs::path& dir, int64_t B, const std::vector<int64_
 
 void bench_cache(const BenchArgs& args, Report& report) {
   const config::Config& config = args.config;
-  const torch::Device device = trainer::training_device(config.train);
-  const bool bf16 = config.train.bf16 && device.is_cuda();
+  const torch::Device device = bench_device(args);
+  const bool bf16 = uses_bf16(args, device);
   const trainer::SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
                                   config.cache.stride);
   const auto draw = plan.with_segment_length(plan.segment_lengths().back());
@@ -156,11 +126,7 @@ void bench_cache(const BenchArgs& args, Report& report) {
   torch::manual_seed(0);
   auto teacher_model = make_teacher(config, /*load_weights=*/false);
   const auto teacher_options = teacher_model->options;
-  const int64_t teacher_bytes = [&] {
-    int64_t n = 0;
-    for (const auto& p : teacher_model->parameters()) n += p.numel() * p.element_size();
-    return n;
-  }();
+  const int64_t teacher_bytes = weight_bytes(*teacher_model, /*bf16=*/false);
 
   // --- builder: one episode of T frames, all its plan ends --------------------
   {
@@ -170,7 +136,7 @@ void bench_cache(const BenchArgs& args, Report& report) {
     const auto images = torch::randn({T, 3, S, S});
     auto odometry = torch::zeros({T, 7});
     odometry.select(1, 3).fill_(1.0);
-    const auto samples = timed_ms(args, device, [&] {
+    const auto samples = time_ms(args, device, [&] {
       trainer::cache::episode_prefix_targets(teacher_model, images, odometry, ends, config.cache.prefix_batch, device,
                                              bf16);
     });
@@ -181,9 +147,7 @@ void bench_cache(const BenchArgs& args, Report& report) {
                                                                                       ends[last - 1]);
     }
     const double ms = median(samples);
-    report.add("build")
-        .set("device", device_label(device))
-        .set("dtype", std::string(bf16 ? "bf16" : "fp32"))
+    add_record(report, "build", args, device)
         .set("episode_frames", T)
         .set("targets_per_episode", static_cast<int64_t>(ends.size()))
         .set("prefix_batch", config.cache.prefix_batch)
@@ -201,7 +165,7 @@ void bench_cache(const BenchArgs& args, Report& report) {
   student->train();
   const data::Batch batch = synthetic_batch(B, T, draw.ends, S, Q);
   const auto tmp = fs::temp_directory_path() / ("chimera-bench-cache-" + std::to_string(::getpid()));
-  write_random_cache(tmp, B, draw.ends, config.model.student.slots, config.model.student.dim, dtype,
+  write_random_cache(tmp, B, draw.ends, config.model.teacher.tokens, config.model.teacher.dim, dtype,
                      config.cache.compression, plan);
   trainer::LiveTeacherTargets live(teacher_model, device, config.train.bf16);
   double ms_cache = 0, ms_live = 0;
@@ -211,7 +175,7 @@ void bench_cache(const BenchArgs& args, Report& report) {
       trainer::DistillStepContext ctx{student, &config, device, mode == "none" ? 0.0 : config.distill.weight,
                                       nullptr, comm.get()};
       if (mode == "cache") cached.prefetch(batch, draw.ends);
-      const auto samples = timed_ms(args, device, [&] {
+      const auto samples = time_ms(args, device, [&] {
         torch::Tensor targets;
         if (mode == "cache") {
           targets = cached.targets(batch, draw.ends, device);
@@ -225,10 +189,8 @@ void bench_cache(const BenchArgs& args, Report& report) {
       const double ms = median(samples);
       if (mode == "cache") ms_cache = ms;
       if (mode == "live") ms_live = ms;
-      auto& record = report.add("distill-step")
+      auto& record = add_record(report, "distill-step", args, device)
                          .set("targets", std::string(mode))
-                         .set("device", device_label(device))
-                         .set("dtype", std::string(bf16 ? "bf16" : "fp32"))
                          .set("batch", B)
                          .set("T", T)
                          .set("segments", plan.segments())

@@ -63,28 +63,21 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      const double med = median(samples), sec = med * 1e-3;
       const double per_seq = 3.0 * (static_cast<double>(total) * (models::observation_encoder_flops(o.obs) +
                                                                   models::kinaema_update_flops(o.memory)) +
                                     static_cast<double>(n) * models::pose_decoder_flops(o.decoder, o.memory.slots, q));
       const double flops = per_seq * static_cast<double>(b);
-      add_record(report, "student-train", args, device)
-          .set("batch", b)
-          .set("T", t)
-          .set("segments", n)
-          .set("steps", total)
-          .set("queries_per_segment", q)
-          .set("bptt", bptt)
-          .set("image_size", side)
-          .set("params", models::count_parameters(*student))
-          .set("median_ms", med)
-          .set("min_ms", *std::min_element(samples.begin(), samples.end()))
-          .set("seq_per_s", sec > 0 ? static_cast<double>(b) / sec : 0.0)
-          .set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
-          .set("flops_per_step", flops)
-          .set("tflops", sec > 0 ? flops / sec / 1e12 : 0.0)
-          .set("peak_flops", args.peak_flops)
-          .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0)
+      auto& record = add_record(report, "student-train", args, device)
+                         .set("batch", b)
+                         .set("T", t)
+                         .set("segments", n)
+                         .set("steps", total)
+                         .set("queries_per_segment", q)
+                         .set("bptt", bptt)
+                         .set("image_size", side)
+                         .set("params", models::count_parameters(*student));
+      const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
+      record.set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
           .set("sdpa_kernel_memory", sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots,
                                                      o.memory.dim / o.memory.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device))

@@ -60,25 +60,18 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      const double med = median(samples), sec = med * 1e-3;
       const double flops = teacher_train_flops_per_sequence(o, t, q) * static_cast<double>(b);
       const int64_t tokens = t + (o.transformer.bottleneck ? o.transformer.tokens : 0);
-      add_record(report, "teacher-train", args, device)
-          .set("batch", b)
-          .set("T", t)
-          .set("queries", q)
-          .set("image_size", side)
-          .set("dim", o.transformer.dim)
-          .set("layers", o.transformer.layers)
-          .set("params", models::count_parameters(*teacher))
-          .set("median_ms", med)
-          .set("min_ms", *std::min_element(samples.begin(), samples.end()))
-          .set("seq_per_s", sec > 0 ? static_cast<double>(b) / sec : 0.0)
-          .set("tokens_per_s", sec > 0 ? static_cast<double>(b * t) / sec : 0.0)
-          .set("flops_per_step", flops)
-          .set("tflops", sec > 0 ? flops / sec / 1e12 : 0.0)
-          .set("peak_flops", args.peak_flops)
-          .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0)
+      auto& record = add_record(report, "teacher-train", args, device)
+                         .set("batch", b)
+                         .set("T", t)
+                         .set("queries", q)
+                         .set("image_size", side)
+                         .set("dim", o.transformer.dim)
+                         .set("layers", o.transformer.layers)
+                         .set("params", models::count_parameters(*teacher));
+      const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
+      record.set("tokens_per_s", sec > 0 ? static_cast<double>(b * t) / sec : 0.0)
           .set("sdpa_kernel_transformer", sdpa_kernel_for(device, bf16, b, o.transformer.heads, tokens,
                                                           o.transformer.dim / o.transformer.heads))
           .set("sdpa_kernel_vit", sdpa_kernel_for(device, bf16, 1, o.obs.vit.heads, 1 + o.obs.vit.num_patches(),

@@ -24,6 +24,7 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
+#include "launch/world.h"
 #include "trainer/training_session.h"
 
 extern char** environ;
@@ -31,6 +32,8 @@ extern char** environ;
 namespace chimera::bench {
 
 c10::Device bench_device(const BenchArgs& args) {
+  // The world exists whichever way the device is chosen: cases that build communicators need it.
+  launch::World::init({/*use_cuda=*/args.device == "cuda" || (args.device.empty() && args.config.train.device != "cpu")});
   if (args.device == "cpu") return c10::Device(c10::kCPU);
   if (args.device == "cuda") {
     if (!torch::cuda::is_available()) throw std::runtime_error("bench --device cuda: no CUDA device is available");
@@ -119,6 +122,19 @@ Record& add_record(Report& report, const std::string& case_name, const BenchArgs
       .set("dtype", std::string(uses_bf16(args, device) ? "bf16-autocast" : "float32"))
       .set("repeats", int64_t{args.repeats})
       .set("warmup", int64_t{args.warmup});
+}
+
+double set_step_throughput(Record& record, const std::vector<double>& samples, int64_t sequences, double flops,
+                           const BenchArgs& args) {
+  const double med = median(samples), sec = med * 1e-3;
+  record.set("median_ms", med)
+      .set("min_ms", *std::min_element(samples.begin(), samples.end()))
+      .set("seq_per_s", sec > 0 ? static_cast<double>(sequences) / sec : 0.0)
+      .set("flops_per_step", flops)
+      .set("tflops", sec > 0 ? flops / sec / 1e12 : 0.0)
+      .set("peak_flops", args.peak_flops)
+      .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0);
+  return med;
 }
 
 std::vector<int64_t> or_default(const std::vector<int64_t>& values, std::vector<int64_t> fallback) {

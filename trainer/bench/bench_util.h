@@ -23,7 +23,8 @@ class Module;
 
 namespace chimera::bench {
 
-// args.device ("cpu" | "cuda"), else train.device (auto = CUDA when available).
+// args.device ("cpu" | "cuda"), else train.device (auto = CUDA when available); initialises
+// launch::World either way.
 c10::Device bench_device(const BenchArgs& args);
 // "NVIDIA H100 80GB HBM3" on CUDA, "cpu (N threads)" on CPU.
 std::string device_name(const c10::Device& device);
@@ -48,6 +49,12 @@ std::string sdpa_kernel_for(const c10::Device& device, bool bf16, int64_t batch,
 
 // The fields every model record starts with: device, dtype, repeats, warmup.
 Record& add_record(Report& report, const std::string& case_name, const BenchArgs& args, const c10::Device& device);
+
+// The timing fields of a training-step record from its samples (ms) and the FLOPs of one step:
+// median_ms, min_ms, seq_per_s (`sequences` per step), flops_per_step, tflops, peak_flops, mfu.
+// Returns the median in ms.
+double set_step_throughput(Record& record, const std::vector<double>& samples, int64_t sequences, double flops,
+                           const BenchArgs& args);
 
 // args.batch_sizes / args.lengths, or `fallback` when empty.
 std::vector<int64_t> or_default(const std::vector<int64_t>& values, std::vector<int64_t> fallback);
