@@ -5,12 +5,7 @@
 namespace chimera::models {
 
 StudentMemoryShape KinaemaImpl::shape_of(const KinaemaOptions& o) {
-  StudentMemoryShape s;
-  s.state = {o.slots, o.dim};
-  s.values = o.slots * o.dim;
-  s.tokens = s.slots = o.slots;
-  s.token_dim = s.slot_dim = o.dim;
-  return s;
+  return slot_bank_shape(o.slots, o.dim, /*token_dim=*/o.dim);  // tokens as they are
 }
 
 KinaemaImpl::KinaemaImpl(const KinaemaOptions& o) : options(o) {

@@ -126,6 +126,18 @@ class StudentMemoryImpl : public torch::nn::Module {
 // Linear(E -> D) (registered as `to_tokens` by the memories that need it).
 inline int64_t mapped_token_dim(int64_t e, int64_t d) { return e % d == 0 ? e : d; }
 
+// The shape of a memory that is a bank of `slots` tokens of width `dim` (Kinaema, MooG, EMA),
+// exposed to a decoder of token width `token_dim` (mapped_token_dim).
+inline StudentMemoryShape slot_bank_shape(int64_t slots, int64_t dim, int64_t token_dim) {
+  StudentMemoryShape s;
+  s.state = {slots, dim};
+  s.values = slots * dim;
+  s.tokens = s.slots = slots;
+  s.token_dim = mapped_token_dim(dim, token_dim);
+  s.slot_dim = dim;
+  return s;
+}
+
 // Every kind, in Table 1 order after Kinaema.
 const std::vector<std::string>& student_memory_kinds();
 // Throws std::invalid_argument naming the allowed kinds when `kind` is not one of them.

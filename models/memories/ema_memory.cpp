@@ -5,13 +5,7 @@
 namespace chimera::models {
 
 StudentMemoryShape EmaMemoryImpl::shape_of(const StudentMemoryOptions& o) {
-  StudentMemoryShape s;
-  s.state = {o.ema.slots, o.ema.dim};
-  s.values = o.ema.slots * o.ema.dim;
-  s.tokens = s.slots = o.ema.slots;
-  s.token_dim = mapped_token_dim(o.ema.dim, o.token_dim);
-  s.slot_dim = o.ema.dim;
-  return s;
+  return slot_bank_shape(o.ema.slots, o.ema.dim, o.token_dim);
 }
 
 EmaMemoryImpl::EmaMemoryImpl(const StudentMemoryOptions& o) : options(o) {

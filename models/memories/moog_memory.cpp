@@ -6,13 +6,7 @@
 namespace chimera::models {
 
 StudentMemoryShape MoogMemoryImpl::shape_of(const StudentMemoryOptions& o) {
-  StudentMemoryShape s;
-  s.state = {o.moog.tokens, o.moog.dim};
-  s.values = o.moog.tokens * o.moog.dim;
-  s.tokens = s.slots = o.moog.tokens;
-  s.token_dim = mapped_token_dim(o.moog.dim, o.token_dim);
-  s.slot_dim = o.moog.dim;
-  return s;
+  return slot_bank_shape(o.moog.tokens, o.moog.dim, o.token_dim);
 }
 
 MoogMemoryImpl::MoogMemoryImpl(const StudentMemoryOptions& o) : options(o) {
