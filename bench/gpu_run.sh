@@ -3,10 +3,13 @@
 # there), then the benchmarks with the PyTorch-eager reference, everything logged to OUT.
 #   bench/gpu_run.sh OUT [STEP...]   (default STEPs: build tests)
 # STEP: build | tests | pack (the chimera binary as OUT/chimera.tar.gz, to reuse on the same
-# node) | "bench:<case> [flags...]" (e.g. "bench:student-step --reference --repeats 5").
+# node) | "bench:<case> [flags...]" (e.g. "bench:student-step --reference --repeats 5") |
+# "repro:<stage>..." (scripts/repro.sh in REPRO_ROOT, default /tmp/chimera-repro; its runs are
+# packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given).
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
 # BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
-# binary can be given as CHIMERA_BIN to skip the build.
+# binary can be given as CHIMERA_BIN to skip the build; BUILD_TARGET (e.g. chimera) builds one target. CTEST_ARGS (e.g. "-R _CUDA") is passed
+# to ctest in the tests step.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 1
 out=${1:?usage: bench/gpu_run.sh OUT [STEP...]}
@@ -25,11 +28,14 @@ for step in "${steps[@]}"; do
   case "$step" in
     build)
       cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >"$out/configure.log" 2>&1 &&
-        cmake --build "$build_dir" -j "$(nproc)" >"$out/build.log" 2>&1
+        cmake --build "$build_dir" -j "$(nproc)" ${BUILD_TARGET:+--target "$BUILD_TARGET"} >"$out/build.log" 2>&1
       rc=$?
       [ $rc -ne 0 ] && grep -m5 -A10 "error" "$out/build.log" "$out/configure.log" | head -60 ;;
     tests)
-      timeout "${TESTS_TIMEOUT_S:-900}" ctest --test-dir "$build_dir" -j 8 --timeout 240 --output-on-failure >"$out/ctest.log" 2>&1
+      # CTEST_ARGS (word-split on purpose) runs a subset, e.g. CTEST_ARGS="-R _CUDA".
+      # shellcheck disable=SC2086
+      timeout "${TESTS_TIMEOUT_S:-900}" ctest --test-dir "$build_dir" -j 8 --timeout 240 --output-on-failure \
+        ${CTEST_ARGS:-} >"$out/ctest.log" 2>&1
       rc=$?
       grep -E "tests passed|\(Failed\)|\(Timeout\)|_CUDA" "$out/ctest.log" | tail -25 ;;
     pack)
@@ -42,6 +48,14 @@ for step in "${steps[@]}"; do
         >"$out/bench-$name.json" 2>"$out/bench-$name.log"
       rc=$?
       tail -4 "$out/bench-$name.log" ;;
+    repro:*)
+      read -ra words <<<"${step#repro:}"
+      export CHIMERA="${CHIMERA_BIN:-$build_dir/chimera}" REPRO_ROOT="${REPRO_ROOT:-/tmp/chimera-repro}"
+      mkdir -p "$REPRO_ROOT"
+      [ -n "${REPRO_STATE:-}" ] && [ ! -d "$REPRO_ROOT/teacher" ] && scripts/repro.sh unpack "$REPRO_STATE"
+      scripts/repro.sh "${words[@]}"
+      rc=$?
+      scripts/repro.sh pack "$out" ;;
     *) echo "gpu_run: unknown step $step"; rc=2 ;;
   esac
   summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")
