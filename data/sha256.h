@@ -1,7 +1,9 @@
 #pragma once
-// Streaming SHA-256 (FIPS 180-4), used for the data hashes in manifests.
+// Streaming SHA-256 of the data hashes in manifests (OpenSSL's, which uses the CPU's SHA
+// instructions: the writer hashes every frame on one thread, so a slow hash caps simulate).
+// checkpoints/ has its own thin wrapper: DESIGN.md §3 lets neither folder depend on the other.
 #include <cstddef>
-#include <cstdint>
+#include <memory>
 #include <string>
 
 namespace chimera::data {
@@ -9,6 +11,10 @@ namespace chimera::data {
 class Sha256 {
  public:
   Sha256();
+  ~Sha256();
+  Sha256(Sha256&&) noexcept;
+  Sha256& operator=(Sha256&&) noexcept;
+
   void update(const void* data, size_t size);
   std::string hex_digest();  // finalizes; call once
 
@@ -16,11 +22,8 @@ class Sha256 {
   static std::string of_file(const std::string& path);
 
  private:
-  void block(const uint8_t* p);
-  uint32_t h_[8];
-  uint8_t buffer_[64];
-  size_t buffered_ = 0;
-  uint64_t total_ = 0;
+  struct Context;
+  std::unique_ptr<Context> context_;
 };
 
 }  // namespace chimera::data
