@@ -22,6 +22,9 @@ distill:
   out: runs/paper-student
 train:
   epochs: 400
+  # ViTs and every recurrent update recomputed in backward: at batch 32 a 200-step piece of
+  # rollout would keep ~70 GB of Kinaema activations, and its 6400 frames' ViT more.
+  activation_checkpointing: full
 cache:
   stride: 5
   dtype: float16

@@ -18,6 +18,10 @@ train:
   max_len: 400
   batch_size: 32
   epochs: 600
+  # Every ViT recomputed in backward (B*T frames do not fit 80 GB otherwise); the 7 blocks
+  # over T+20 tokens keep their activations (~9 GB at batch 32, T=400): "full" would recompute
+  # them too for ~+25% transformer FLOPs.
+  activation_checkpointing: encoder
   out: runs/paper-teacher
 optim:
   lr: 1.5e-4

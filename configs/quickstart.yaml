@@ -46,6 +46,7 @@ train:
   epochs: 30
   queries: 8
   log_every: 20
+  activation_checkpointing: none  # CPU-sized: nothing to save, no recompute
   out: runs/quickstart/teacher
 distill:
   min_len: 16

@@ -50,6 +50,7 @@ train:
   queries: 16
   log_every: 50
   max_minutes: 7
+  activation_checkpointing: none  # small models: memory is no issue, recompute would cost time
   out: runs/repro/teacher
 distill:
   min_len: 50

@@ -49,6 +49,7 @@ train:
   epochs: 2
   queries: 4
   log_every: 1
+  activation_checkpointing: none  # CPU-sized: nothing to save, no recompute
   out: runs/tiny-teacher
 distill:
   min_len: 8

@@ -32,19 +32,30 @@ torch::Tensor KinaemaImpl::init_memory(int64_t batch) const {
 }
 
 torch::Tensor KinaemaImpl::update(const torch::Tensor& memory, const torch::Tensor& obs_token) {
-  const int64_t s = options.slots, e = options.dim;
-  TORCH_CHECK(memory.dim() == 3 && memory.size(1) == s && memory.size(2) == e, "Kinaema::update: memory must be (B, ",
-              s, ", ", e, "), got ", memory.sizes());
   TORCH_CHECK(obs_token.dim() == 2 && obs_token.size(0) == memory.size(0) && obs_token.size(1) == options.obs_dim,
               "Kinaema::update: obs_token must be (B=", memory.size(0), ", ", options.obs_dim, "), got ",
               obs_token.sizes());
+  return update_projected(memory, project_observations(obs_token));
+}
+
+torch::Tensor KinaemaImpl::project_observations(const torch::Tensor& obs_token) {
+  TORCH_CHECK(obs_token.dim() >= 1 && obs_token.size(-1) == options.obs_dim,
+              "Kinaema::project_observations: obs_token must be (..., ", options.obs_dim, "), got ", obs_token.sizes());
+  const auto& w = correction_->weight;  // (E, E + obs_dim)
+  return torch::nn::functional::linear(obs_token, w.narrow(1, options.dim, options.obs_dim), correction_->bias);
+}
+
+torch::Tensor KinaemaImpl::update_projected(const torch::Tensor& memory, const torch::Tensor& obs_proj) {
+  const int64_t s = options.slots, e = options.dim;
+  TORCH_CHECK(memory.dim() == 3 && memory.size(1) == s && memory.size(2) == e, "Kinaema::update: memory must be (B, ",
+              s, ", ", e, "), got ", memory.sizes());
+  TORCH_CHECK(obs_proj.dim() == 2 && obs_proj.size(0) == memory.size(0) && obs_proj.size(1) == e,
+              "Kinaema::update_projected: obs_proj must be (B=", memory.size(0), ", ", e, "), got ", obs_proj.sizes());
   const int64_t b = memory.size(0);
   // correction(cat([M + e, õ])) computed as W_m (M + e) + (W_o õ + bias): the õ half once per sample.
-  const auto& w = correction_->weight;                                          // (E, E + obs_dim)
+  const auto& w = correction_->weight;                                                        // (E, E + obs_dim)
   auto from_memory = torch::nn::functional::linear(memory + slot_embed_, w.narrow(1, 0, e));  // (B, S, E)
-  auto from_obs = torch::nn::functional::linear(obs_token, w.narrow(1, e, options.obs_dim),
-                                                correction_->bias);            // (B, E)
-  auto x = from_memory + from_obs.unsqueeze(1);                                 // (B, S, E)
+  auto x = from_memory + obs_proj.unsqueeze(1);                                               // (B, S, E)
   for (const auto& block : *blocks_) x = block->as<TransformerBlock>()->forward(x);
   x = norm_(x);
   auto out = gate_(x.reshape({b * s, e}), memory.reshape({b * s, e}));  // (B*S, E)

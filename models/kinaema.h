@@ -23,7 +23,13 @@ class KinaemaImpl : public StudentMemoryImpl {
   // The learned M_0 for a batch: (B, S, E) (an expanded view; do not write into it).
   torch::Tensor init_memory(int64_t batch) const override;
   // memory (B, S, E), obs_token (B, obs_dim) -> (B, S, E)
+  // = update_projected(memory, project_observations(obs_token)).
   torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token) override;
+  // The memory-independent half of the correction layer, W_o õ + bias: (..., obs_dim) -> (..., E).
+  // Linear in õ alone, so a rollout can compute it for all T steps in one matmul before its loop.
+  torch::Tensor project_observations(const torch::Tensor& obs_token);
+  // The update from that projection: memory (B, S, E), obs_proj (B, E) -> (B, S, E).
+  torch::Tensor update_projected(const torch::Tensor& memory, const torch::Tensor& obs_proj);
   // The memory itself: (B, S, E) (the decoder splits each slot into E / D tokens).
   torch::Tensor memory_tokens(const torch::Tensor& memory) override { return memory; }
 

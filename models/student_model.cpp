@@ -25,6 +25,24 @@ StudentModelImpl::StudentModelImpl(const StudentModelOptions& o) : options(o) {
   }
 }
 
+torch::Tensor StudentModelImpl::update(const torch::Tensor& memory, const torch::Tensor& obs_token) {
+  if (!checkpoint_update_) return memory_->update(memory, obs_token);
+  // One node per step: the rollout keeps M_{t-1} (and a view of õ_t) per step instead of every
+  // intermediate of the update (Kinaema, paper sizes, batch 32, bf16: ~4 MB instead of ~300 MB
+  // per step); backward recomputes one step at a time (+1 update forward). Coarser nodes (k
+  // steps each) would keep k x fewer states but hold k steps' activations during backward, and
+  // the states are already small.
+  return checkpoint1([this](const std::vector<torch::Tensor>& x) { return memory_->update(x[0], x[1]); },
+                     {memory, obs_token}, memory_->parameters());
+}
+
+void StudentModelImpl::set_activation_checkpointing(const ActivationCheckpointing& setting) {
+  const int64_t chunk = setting.encoder ? setting.encoder_chunk : 0;
+  obs_encoder_->vit_->set_activation_checkpointing(chunk);
+  decoder_->goal_encoder_->set_activation_checkpointing(chunk);
+  checkpoint_update_ = setting.sequence;
+}
+
 bool StudentModelImpl::distillable(int64_t teacher_tokens) const {
   return memory_->shape().slots > 0 && memory_->shape().slots == teacher_tokens;
 }

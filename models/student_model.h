@@ -15,6 +15,7 @@
 
 #include <memory>
 
+#include "models/activation_checkpoint.h"
 #include "models/observation_encoder.h"
 #include "models/pose_decoder.h"
 #include "models/student_memory.h"
@@ -42,9 +43,7 @@ class StudentModelImpl : public torch::nn::Module {
   }
   torch::Tensor init_memory(int64_t batch) const { return memory_->init_memory(batch); }  // (B, state...)
   // memory (B, state...), obs_token (B, obs_dim) -> (B, state...)
-  torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token) {
-    return memory_->update(memory, obs_token);
-  }
+  torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token);
   // memory (B, state...), goal_images (B, Q, 3, H, W) -> (B, Q, 12)
   torch::Tensor decode(const torch::Tensor& memory, const torch::Tensor& goal_images) {
     return decoder_->forward(memory_->memory_tokens(memory), goal_images);
@@ -65,11 +64,18 @@ class StudentModelImpl : public torch::nn::Module {
   // memory (B, state...) -> (B, slots, distill_dim or slot_dim), what L_dist compares with B̃.
   torch::Tensor distill_memory(const torch::Tensor& memory);
 
+  // Recompute instead of store (training only; results unchanged): `encoder` = both ViTs in
+  // chunks, `sequence` = each recurrent update, whatever the memory kind. Default: all off.
+  void set_activation_checkpointing(const ActivationCheckpointing& setting);
+
   StudentModelOptions options;
   ObservationEncoder obs_encoder_{nullptr};
   std::shared_ptr<StudentMemoryImpl> memory_;
   PoseDecoder decoder_{nullptr};
   torch::nn::Linear distill_map_{nullptr};  // slot_dim -> distill_dim, see StudentModelOptions
+
+ private:
+  bool checkpoint_update_ = false;
 };
 TORCH_MODULE(StudentModel);
 

@@ -28,6 +28,16 @@ torch::Tensor TeacherModelImpl::mim(const MemoryTokens& memory, const torch::Ten
   return mim_head_->forward(memory.tokens, tokens, memory.valid);
 }
 
+void TeacherModelImpl::set_activation_checkpointing(const ActivationCheckpointing& setting) {
+  const int64_t chunk = setting.encoder ? setting.encoder_chunk : 0;
+  obs_encoder_->vit_->set_activation_checkpointing(chunk);
+  decoder_->goal_encoder_->set_activation_checkpointing(chunk);
+  // Per block: each stores its input (B, T + S, E), ~1/16 of what the block would keep.
+  for (const auto& block : *transformer_->blocks_) {
+    block->as<TransformerBlock>()->set_activation_checkpointing(setting.sequence);
+  }
+}
+
 torch::Tensor TeacherModelImpl::mim_mask(const torch::Tensor& goal_images) const {
   TORCH_CHECK(goal_images.dim() == 5, "TeacherModel::mim_mask: goal_images must be (B, Q, 3, H, W)");
   const int64_t b = goal_images.size(0), q = goal_images.size(1), p = options.decoder.goal_encoder.patch_size;

@@ -15,6 +15,7 @@
 //   loss = rpe_loss(pose, target) + mim_loss(pred, goal_images, mask, p)
 #include <torch/torch.h>
 
+#include "models/activation_checkpoint.h"
 #include "models/history_transformer.h"
 #include "models/mim_head.h"
 #include "models/observation_encoder.h"
@@ -54,6 +55,10 @@ class TeacherModelImpl : public torch::nn::Module {
   torch::Tensor mim(const MemoryTokens& memory, const torch::Tensor& goal_images, const torch::Tensor& mask);
   // A fresh random MIM mask for goal_images (B, Q, 3, H, W): (B, Q, P) bool
   torch::Tensor mim_mask(const torch::Tensor& goal_images) const;
+
+  // Recompute instead of store (training only; results unchanged): `encoder` = both ViTs in
+  // chunks, `sequence` = every transformer block over the T + S tokens. Default: all off.
+  void set_activation_checkpointing(const ActivationCheckpointing& setting);
 
   TeacherModelOptions options;
   ObservationEncoder obs_encoder_{nullptr};

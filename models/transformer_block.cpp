@@ -1,5 +1,6 @@
 #include "models/transformer_block.h"
 
+#include "models/activation_checkpoint.h"
 #include "models/init.h"
 
 namespace chimera::models {
@@ -17,6 +18,14 @@ TransformerBlockImpl::TransformerBlockImpl(const TransformerBlockOptions& o) : o
 }
 
 torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x, const AttentionMask& mask) {
+  if (!checkpoint_) return block(x, mask);
+  const auto params = parameters();
+  if (!checkpoint_active({x}, params)) return block(x, mask);
+  // The mask tensors are captured (they stay alive anyway); only x is an input of the node.
+  return checkpoint1([this, mask](const std::vector<torch::Tensor>& in) { return block(in[0], mask); }, {x}, params);
+}
+
+torch::Tensor TransformerBlockImpl::block(const torch::Tensor& x, const AttentionMask& mask) {
   auto a = attn_->forward(norm1_(x), mask);
   auto y = x + (ls1_ ? ls1_(a) : a);
   auto m = mlp_(norm2_(y));

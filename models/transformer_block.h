@@ -24,12 +24,20 @@ class TransformerBlockImpl : public torch::nn::Module {
  public:
   explicit TransformerBlockImpl(const TransformerBlockOptions& options);
   torch::Tensor forward(const torch::Tensor& x, const AttentionMask& mask = {});
+  // on: training forwards store only the block input x and recompute the block in backward
+  // (models/activation_checkpoint.h). Off by default.
+  void set_activation_checkpointing(bool on) { checkpoint_ = on; }
+  bool activation_checkpointing() const { return checkpoint_; }
 
   TransformerBlockOptions options;
   torch::nn::LayerNorm norm1_{nullptr}, norm2_{nullptr};
   SelfAttention attn_{nullptr};
   Mlp mlp_{nullptr};
   LayerScale ls1_{nullptr}, ls2_{nullptr};
+
+ private:
+  torch::Tensor block(const torch::Tensor& x, const AttentionMask& mask);
+  bool checkpoint_ = false;
 };
 TORCH_MODULE(TransformerBlock);
 

@@ -1,5 +1,6 @@
 #include "models/vit.h"
 
+#include "models/activation_checkpoint.h"
 #include "models/init.h"
 #include "models/vit_weights.h"
 
@@ -61,12 +62,36 @@ torch::Tensor ViTImpl::forward_features(const torch::Tensor& images, const torch
               images.size(3), " is not a multiple of the patch size ", p);
   c10::optional<torch::NoGradGuard> no_grad;
   if (frozen_) no_grad.emplace();
+  const int64_t n = images.size(0);
+  if (mask.defined()) {
+    const int64_t patches = (images.size(2) / p) * (images.size(3) / p);
+    TORCH_CHECK(mask_token_.defined(), "ViT: a patch mask needs options.mask_token");
+    TORCH_CHECK(mask.dim() == 2 && mask.size(0) == n && mask.size(1) == patches, "ViT: mask must be (N=", n,
+                ", P=", patches, "), got ", mask.sizes());
+  }
+  if (checkpoint_chunk_ <= 0) return features(images, mask);
+  const auto params = parameters();
+  if (!checkpoint_active({images}, params)) return features(images, mask);
+  // Whole-ViT chunks rather than per block: the same one extra forward, but only the output
+  // (N, 1 + P, D) is stored instead of every block's input, and backward holds one chunk's
+  // activations at a time.
+  std::vector<torch::Tensor> chunks;
+  for (int64_t start = 0; start < n; start += checkpoint_chunk_) {
+    const int64_t len = std::min(checkpoint_chunk_, n - start);
+    std::vector<torch::Tensor> inputs{images.narrow(0, start, len)};
+    if (mask.defined()) inputs.push_back(mask.narrow(0, start, len));
+    chunks.push_back(checkpoint1(
+        [this](const std::vector<torch::Tensor>& x) { return features(x[0], x.size() > 1 ? x[1] : torch::Tensor()); },
+        inputs, params));
+  }
+  return chunks.size() == 1 ? chunks.front() : torch::cat(chunks, 0);
+}
+
+torch::Tensor ViTImpl::features(const torch::Tensor& images, const torch::Tensor& mask) {
+  const int64_t p = options.patch_size;
   const int64_t n = images.size(0), gh = images.size(2) / p, gw = images.size(3) / p;
   auto x = patch_proj_(images).flatten(2).transpose(1, 2);  // (N, P, D)
   if (mask.defined()) {
-    TORCH_CHECK(mask_token_.defined(), "ViT: a patch mask needs options.mask_token");
-    TORCH_CHECK(mask.dim() == 2 && mask.size(0) == n && mask.size(1) == gh * gw, "ViT: mask must be (N=", n,
-                ", P=", gh * gw, "), got ", mask.sizes());
     x = torch::where(mask.unsqueeze(-1).to(torch::kBool), mask_token_.to(x.dtype()).unsqueeze(0), x);
   }
   x = torch::cat({cls_token_.expand({n, -1, -1}).to(x.dtype()), x}, 1);  // (N, 1 + P, D)
@@ -78,6 +103,11 @@ torch::Tensor ViTImpl::forward_features(const torch::Tensor& images, const torch
 torch::Tensor ViTImpl::forward(const torch::Tensor& images, const torch::Tensor& mask) {
   auto x = forward_features(images, mask);
   return x.narrow(1, 1, x.size(1) - 1);
+}
+
+void ViTImpl::set_activation_checkpointing(int64_t chunk) {
+  TORCH_CHECK(chunk >= 0, "ViT: activation checkpoint chunk must be >= 0, got ", chunk);
+  checkpoint_chunk_ = chunk;
 }
 
 void ViTImpl::set_frozen(bool frozen) {

@@ -49,6 +49,11 @@ class ViTImpl : public torch::nn::Module {
   // pos_embed resized to a gh x gw patch grid: (1, 1 + gh*gw, D)
   torch::Tensor resized_pos_embed(int64_t gh, int64_t gw) const;
 
+  // chunk > 0: training forwards recompute the whole ViT in backward, `chunk` images at a time
+  // (models/activation_checkpoint.h); 0 = store every activation (default).
+  void set_activation_checkpointing(int64_t chunk);
+  int64_t activation_checkpointing() const { return checkpoint_chunk_; }
+
   // Frozen: no parameter requires grad and forward runs under NoGradGuard.
   void set_frozen(bool frozen);
   bool frozen() const { return frozen_; }
@@ -65,7 +70,11 @@ class ViTImpl : public torch::nn::Module {
   torch::nn::LayerNorm norm_{nullptr};
 
  private:
+  // The ViT on images (N, 3, H, W), mask (N, P) or undefined -> (N, 1 + P, D).
+  torch::Tensor features(const torch::Tensor& images, const torch::Tensor& mask);
+
   bool frozen_ = false;
+  int64_t checkpoint_chunk_ = 0;
 };
 TORCH_MODULE(ViT);
 

@@ -61,6 +61,8 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
     const auto obs = student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
                                             odometry.narrow(1, piece_start, piece_end - piece_start));
     for (int64_t t = piece_start; t < piece_end; ++t) {
+      // With train.activation_checkpointing=full each update is one recompute node: the piece
+      // keeps only M_t per step for its backward (models/student_model.cpp).
       memory = student->update(memory, obs.select(1, t - piece_start));
       if (next_end < ends.size() && t + 1 == ends[next_end]) {
         const data::QuerySet& q = batch.queries[next_end];

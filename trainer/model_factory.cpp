@@ -165,15 +165,29 @@ std::string student_display_name(const config::Config& c) {
   return distilled ? name + " (distilled)" : name;
 }
 
+models::ActivationCheckpointing activation_checkpointing(const config::Config& c) {
+  const std::string& mode = c.train.activation_checkpointing;
+  if (mode != "none" && mode != "encoder" && mode != "full") {
+    throw std::invalid_argument("train.activation_checkpointing: expected none|encoder|full, got '" + mode + "'");
+  }
+  models::ActivationCheckpointing a;
+  a.encoder = mode != "none";
+  a.sequence = mode == "full";
+  a.encoder_chunk = c.train.recompute_chunk;
+  return a;
+}
+
 models::StudentModel make_student(const config::Config& c, bool load_weights) {
   models::StudentModel m(student_options(c));
   prepare_vits(c, {m->obs_encoder_->vit_.get(), m->decoder_->goal_encoder_.get()}, load_weights);
+  m->set_activation_checkpointing(activation_checkpointing(c));
   return m;
 }
 
 models::TeacherModel make_teacher(const config::Config& c, bool load_weights) {
   models::TeacherModel m(teacher_options(c));
   prepare_vits(c, {m->obs_encoder_->vit_.get(), m->decoder_->goal_encoder_.get()}, load_weights);
+  m->set_activation_checkpointing(activation_checkpointing(c));
   return m;
 }
 

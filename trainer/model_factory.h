@@ -33,6 +33,10 @@ double effective_distill_weight(const config::Config& config);
 std::string student_display_name(const config::Config& config);
 models::TeacherModelOptions teacher_options(const config::Config& config);
 
+// train.activation_checkpointing / train.recompute_chunk as the models' setting; make_student and
+// make_teacher apply it (it acts only where gradients are recorded).
+models::ActivationCheckpointing activation_checkpointing(const config::Config& config);
+
 // `load_weights = false` skips model.encoder.weights (e.g. when a checkpoint is restored next).
 models::StudentModel make_student(const config::Config& config, bool load_weights = true);
 models::TeacherModel make_teacher(const config::Config& config, bool load_weights = true);

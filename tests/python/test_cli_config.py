@@ -57,6 +57,8 @@ def test_overrides_apply_in_order(chimera, configs):
         (["model.student.heads=5"], ["model.student.heads", "must divide"]),
         (["foo"], ["malformed override 'foo'"]),
         (["distill.teacher=oracle"], ["distill.teacher", "cache|live"]),
+        (["train.activation_checkpointing=some"], ["train.activation_checkpointing", "none|encoder|full"]),
+        (["train.recompute_chunk=0"], ["train.recompute_chunk", "must be > 0"]),
         (["eval.seq_lens=3"], ["eval.seq_lens", "list"]),
         (["model.student=3"], ["model.student", "mapping"]),
         (["distill.segments=60"], ["distill.segments", "distill.min_len"]),

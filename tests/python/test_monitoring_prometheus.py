@@ -9,7 +9,9 @@ the same Prometheus: the stand-in rank of tests/monitoring/fake_rank_test.cpp,
 which fills every metric the dashboard plots (`stand_in_job()`).
 
 Everything binds to 127.0.0.1 on free ports, lives in a temp dir, and is
-stopped in `finally` blocks.
+stopped in `finally` blocks. Without the prometheus / promtool / prometheus-pushgateway
+binaries (GPU nodes) the tests skip, saying so, unless CHIMERA_REQUIRE_TOOLS=1 (CI), where
+they fail (tests/python/external_tools.py).
 """
 import json
 import os
@@ -28,6 +30,8 @@ from pathlib import Path
 
 import pytest
 import yaml
+
+from external_tools import need_tools
 
 SOURCE = Path(os.environ.get("CHIMERA_SOURCE_DIR", Path(__file__).resolve().parents[2]))
 MONITORING = SOURCE / "monitoring"
@@ -216,6 +220,8 @@ def serving(sd_file):
 
 @pytest.fixture(scope="module")
 def run():
+    # Every test of the scraped runs needs a Prometheus server, the promtool ones promtool too.
+    need_tools("prometheus", "promtool")
     tmp = Path(tempfile.mkdtemp(prefix="chimera-prom-"))
     sd_dir = tmp / "sd"
     sd_dir.mkdir()
@@ -408,8 +414,8 @@ def test_alert_rules_load_and_evaluate(run):
 # --- Pushgateway ----------------------------------------------------------------
 
 def test_pushes_reach_a_real_pushgateway():
+    need_tools("prometheus-pushgateway")
     binary = shutil.which("prometheus-pushgateway")
-    assert binary, "prometheus-pushgateway missing: scripts/setup.sh installs it"
     tmp = Path(tempfile.mkdtemp(prefix="chimera-pgw-"))
     gw = None
     try:

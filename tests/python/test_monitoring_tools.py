@@ -1,7 +1,8 @@
 """Static checks of the shipped monitoring files with the real tools: promtool
 accepts the scrape config and the alert rules, the alert unit tests pass, and
 the Grafana dashboard is importable and complete. (The same files against a
-live Prometheus: test_monitoring_prometheus.py.)"""
+live Prometheus: test_monitoring_prometheus.py.) The promtool tests skip without promtool
+unless CHIMERA_REQUIRE_TOOLS=1 (tests/python/external_tools.py)."""
 import json
 import os
 import re
@@ -9,6 +10,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
+from external_tools import need_tools
 
 SOURCE = Path(os.environ.get("CHIMERA_SOURCE_DIR", Path(__file__).resolve().parents[2]))
 PROM_DIR = SOURCE / "monitoring" / "prometheus"
@@ -29,6 +32,7 @@ EXPORTED = {
 
 
 def promtool(*args):
+    need_tools("promtool")  # skips without it (GPU nodes), fails under CHIMERA_REQUIRE_TOOLS=1
     p = subprocess.run(["promtool", *args], capture_output=True, text=True, cwd=PROM_DIR)
     assert p.returncode == 0, f"promtool {' '.join(args)}:\n{p.stdout}{p.stderr}"
     return p.stdout + p.stderr

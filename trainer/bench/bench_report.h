@@ -57,6 +57,7 @@ struct BenchArgs {
   double bandwidth = 3.35e12;          // HBM bytes/s for the weight-bandwidth limit (H100 SXM)
   double peak_flops = 989e12;          // dense bf16 FLOP/s for MFU (H100 SXM)
   bool graph = true;                   // student-step / scaling: also time the CUDA-graph step
+  bool bf16_weights = true;            // student-step / scaling graph: bf16 weight copy (CUDA + bf16)
   bool reference = false;              // also run bench/reference (PyTorch eager) and report ratios
 };
 

@@ -29,7 +29,7 @@ void bench_scaling(const BenchArgs& args, Report& report) {
     student->eval();
     const auto& o = student->options;
     const int64_t side = o.obs.vit.image_size;
-    models::StudentRollout rollout(student, device, bf16, args.graph);
+    models::StudentRollout rollout(student, device, bf16, args.graph, args.bf16_weights);
     for (int64_t b : batches) {
       const auto goals = torch::randn({b, 1, 3, side, side}, f);
       for (int64_t t : lengths) {
@@ -44,6 +44,7 @@ void bench_scaling(const BenchArgs& args, Report& report) {
         add_record(report, "scaling", args, device)
             .set("model", std::string("student"))
             .set("graphed", int64_t{args.graph && device.is_cuda()})
+            .set("weights", std::string(bf16 && args.bf16_weights ? "bf16" : "float32"))
             .set("batch", b)
             .set("T", t)
             .set("median_ms", med)

@@ -1,13 +1,14 @@
 // `chimera bench student-step`: latency of one recurrent inference step of the student at
 // batch 1 and 32 (--batch-sizes): encode one frame (image + odometry), update the memory, decode
 // one query image from it — what an agent pays per time step. Variants:
-//   eager               the model's calls one by one under bf16 autocast (fp32 master weights),
-//                       what bench/reference does in PyTorch eager;
-//   graph               the same step replayed as one CUDA graph (models/student_step_graph.h);
-//   graph-bf16-weights  the graph with the weights stored in bf16 (no per-step weight casts:
-//                       the step then reads each weight once, as the bandwidth limit assumes).
-// Beside each: the weight-bandwidth limit = weight bytes / --bandwidth (bf16 weights: 2 bytes
-// per parameter), the floor for batch 1 where every weight is read once per step.
+//   eager   the model's calls one by one under bf16 autocast (fp32 master weights), what
+//           bench/reference does in PyTorch eager;
+//   graph   the step replayed as one CUDA graph (models/student_step_graph.h), by default (CUDA
+//           with bf16) on a bf16 copy of the weights without autocast, the Kinaema gate's hidden
+//           products fused: no per-step weight casts, the step reads each weight once, as the
+//           bandwidth limit assumes. --fp32-weights: on the fp32 master weights under autocast.
+// Beside each: the weight-bandwidth limit = weight bytes / --bandwidth (bf16: 2 bytes per
+// parameter), the floor for batch 1 where every weight is read once per step.
 #include <torch/torch.h>
 
 #include "models/model_stats.h"
@@ -38,18 +39,17 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
   struct Variant {
     std::string name;
     bool graph;
-    bool bf16_weights;
   };
-  std::vector<Variant> variants = {{"eager", false, false}};
-  if (args.graph) variants.push_back({"graph", true, false});
-  if (args.graph && device.is_cuda() && bf16) variants.push_back({"graph-bf16-weights", true, true});
+  std::vector<Variant> variants = {{"eager", false}};
+  if (args.graph) variants.push_back({"graph", true});
+  const int64_t wbytes = weight_bytes(*student, bf16);
 
   for (const auto& variant : variants) {
-    if (variant.bf16_weights) student->to(torch::kBFloat16);  // last variant: the fp32 copy is not needed again
-    const auto wdtype = variant.bf16_weights ? torch::kBFloat16 : torch::kFloat32;
-    const int64_t wbytes = weight_bytes(*student, bf16);
+    // The graph's weights: a bf16 copy by default (see StudentStepGraphOptions::bf16_weights).
+    const bool bf16_weights = variant.graph && bf16 && args.bf16_weights;
+    std::string weights = bf16_weights ? "bf16" : "float32";
     for (int64_t b : or_default(args.batch_sizes, {1, 32})) {
-      const auto f = torch::TensorOptions().device(device).dtype(wdtype);
+      const auto f = torch::TensorOptions().device(device).dtype(torch::kFloat32);
       const auto image = torch::randn({b, 3, side, side}, f), odometry = torch::randn({b, o.obs.odom_in}, f);
       const auto goals = torch::randn({b, 1, 3, side, side}, f);
       reset_peak_memory(device);
@@ -69,17 +69,21 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
         so.batch = b;
         so.encode_frame = true;
         so.queries = 1;
-        so.bf16 = bf16 && !variant.bf16_weights;
+        so.bf16 = bf16;
+        so.bf16_weights = args.bf16_weights;
         models::StudentStepGraph step(student, so, device);
         graphed = step.graphed();
+        // Inputs in the step's own dtype, so timing excludes the fp32 -> bf16 input casts.
+        const auto wdtype = step.runner()->parameters().front().scalar_type();
+        const auto image_w = image.to(wdtype), odometry_w = odometry.to(wdtype), goals_w = goals.to(wdtype);
         step.reset(student->init_memory(b));
-        samples = time_ms(args, device, [&] { step.step(image, odometry, goals); });
+        samples = time_ms(args, device, [&] { step.step(image_w, odometry_w, goals_w); });
       }
       const double med = median(samples);
       add_record(report, "student-step", args, device)
           .set("variant", variant.name)
           .set("graphed", int64_t{graphed})
-          .set("weights", std::string(variant.bf16_weights ? "bf16" : "float32"))
+          .set("weights", weights)
           .set("batch", b)
           .set("queries_per_step", int64_t{1})
           .set("image_size", side)

@@ -11,6 +11,8 @@
 //
 // FLOPs per sequence: N*T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
 // training = 3 x forward. MFU against --peak-flops.
+// Activation checkpointing: train.activation_checkpointing (--activation-checkpointing), reported
+// with train.recompute_chunk in every record; FLOPs count the model, not the recompute.
 #include <torch/torch.h>
 
 #include "data/batch.h"
@@ -75,7 +77,9 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                          .set("queries_per_segment", q)
                          .set("bptt", bptt)
                          .set("image_size", side)
-                         .set("params", models::count_parameters(*student));
+                         .set("params", models::count_parameters(*student))
+                         .set("activation_checkpointing", args.config.train.activation_checkpointing)
+                         .set("recompute_chunk", args.config.train.recompute_chunk);
       const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
       record.set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
           .set("sdpa_kernel_memory", sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots,

@@ -8,6 +8,9 @@
 //                 + Q * vit (the goal encoder again, with the MIM mask) + mim_head(P, S, Q),
 //   training = 3 x forward (backward = 2 x forward: input and weight gradients).
 // MFU = training FLOPs / time / --peak-flops (default 989e12, H100 SXM dense bf16).
+// Activation checkpointing: train.activation_checkpointing (--activation-checkpointing), reported
+// with train.recompute_chunk in every record; FLOPs count the model, not the recompute (so MFU
+// drops by the recomputed share).
 #include <torch/torch.h>
 
 #include "models/losses.h"
@@ -69,7 +72,9 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                          .set("image_size", side)
                          .set("dim", o.transformer.dim)
                          .set("layers", o.transformer.layers)
-                         .set("params", models::count_parameters(*teacher));
+                         .set("params", models::count_parameters(*teacher))
+                         .set("activation_checkpointing", args.config.train.activation_checkpointing)
+                         .set("recompute_chunk", args.config.train.recompute_chunk);
       const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
       record.set("tokens_per_s", sec > 0 ? static_cast<double>(b * t) / sec : 0.0)
           .set("sdpa_kernel_transformer", sdpa_kernel_for(device, bf16, b, o.transformer.heads, tokens,

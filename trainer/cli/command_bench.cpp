@@ -5,6 +5,8 @@
 //   teacher-train  teacher forward+backward: seq/s, tokens/s, MFU at batch 32, T in {100,200,400}
 //   student-train  one distillation step, T=200 per segment, N=distill.segments, 16 queries/segment
 //   scaling        student per-step vs teacher forward, time and peak memory, T = 100..3200
+// --activation-checkpointing none|encoder|full sets train.activation_checkpointing (teacher-train,
+// student-train report it).
 // --reference (student-step, teacher-train, student-train) also runs bench/reference (PyTorch
 // eager) on the same sizes and adds our/their ratios.
 #include <functional>
@@ -69,7 +71,9 @@ void add_bench_command(CommandSet& commands) {
   static int warmup = 2;
   static bench::BenchArgs knobs;  // the model cases' flags (defaults in bench_report.h)
   static bool no_graph = false;
+  static bool fp32_weights = false;
   static std::string batch_sizes, lengths;  // "1,32": parsed here, so overrides after them stay overrides
+  static std::string checkpointing;         // "" = the config's train.activation_checkpointing
   CLI::App* sub = commands.add(
       "bench", "Benchmarks (throughput, latency, scaling), machine-readable with --json", args,
       [] {
@@ -84,7 +88,9 @@ void add_bench_command(CommandSet& commands) {
         bench_args.bandwidth = knobs.bandwidth;
         bench_args.peak_flops = knobs.peak_flops;
         bench_args.graph = !no_graph;
+        bench_args.bf16_weights = !fp32_weights;
         bench_args.reference = knobs.reference;
+        if (!checkpointing.empty()) bench_args.config.train.activation_checkpointing = checkpointing;
         if (bench_args.reference && name != "student-step" && name != "teacher-train" && name != "student-train") {
           throw std::invalid_argument("bench --reference: only for student-step, teacher-train and student-train");
         }
@@ -113,7 +119,13 @@ void add_bench_command(CommandSet& commands) {
   sub->add_option("--bandwidth", knobs.bandwidth, "memory bandwidth in bytes/s for the weight-bandwidth limit")
       ->check(CLI::PositiveNumber);
   sub->add_option("--peak-flops", knobs.peak_flops, "peak FLOP/s for MFU (bf16 dense)")->check(CLI::PositiveNumber);
+  sub->add_option("--activation-checkpointing", checkpointing,
+                  "none | encoder | full: recompute in backward (default: train.activation_checkpointing)")
+      ->check(CLI::IsMember({"none", "encoder", "full"}));
   sub->add_flag("--no-graph", no_graph, "student-step / scaling: eager step only (no CUDA graph)");
+  sub->add_flag("--fp32-weights", fp32_weights,
+                "student-step / scaling: the graphed step on the fp32 master weights under autocast "
+                "(default on CUDA: a bf16 copy of the weights)");
   sub->add_flag("--reference", knobs.reference,
                 "also time bench/reference (PyTorch eager, same sizes) and report our/their ratio");
 }

@@ -27,6 +27,11 @@ struct TrainConfig {
   double max_minutes = 0.0;  // > 0: checkpoint and exit cleanly before this wall time
   std::string out = "runs/teacher";
   std::string device = "auto";  // auto | cpu | cuda
+  // Recompute in backward instead of storing activations (models/activation_checkpoint.h):
+  // none | encoder (every ViT) | full (+ teacher blocks, student recurrent update). "full" is what
+  // the paper sizes need on 80 GB (the student's rollout above all); same losses and gradients.
+  std::string activation_checkpointing = "full";
+  int64_t recompute_chunk = 256;  // images per recomputed ViT chunk (backward holds one chunk)
 
   template <class V>
   void visit(V& v) {
@@ -45,6 +50,10 @@ struct TrainConfig {
     v.field("max_minutes", max_minutes, "checkpoint and exit before this wall time (0 = off)");
     v.field("out", out, "run directory");
     v.field("device", device, "auto|cpu|cuda");
+    v.field("activation_checkpointing", activation_checkpointing,
+            "none|encoder|full: recompute in backward instead of storing (encoder = every ViT; full = + teacher "
+            "blocks and student recurrent update)");
+    v.field("recompute_chunk", recompute_chunk, "images per recomputed ViT chunk (activation_checkpointing != none)");
   }
   void validate(const Validator& c) const {
     c.positive("min_len", min_len);
@@ -59,6 +68,8 @@ struct TrainConfig {
     c.positive("max_bad_steps", max_bad_steps);
     c.non_negative("max_minutes", max_minutes);
     c.one_of("device", device, {"auto", "cpu", "cuda"});
+    c.one_of("activation_checkpointing", activation_checkpointing, {"none", "encoder", "full"});
+    c.positive("recompute_chunk", recompute_chunk);
   }
 };
 

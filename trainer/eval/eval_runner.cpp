@@ -35,11 +35,13 @@ struct LoadedModel {
   models::TeacherModel teacher{nullptr};
   models::StudentModel student{nullptr};
   // The student's recurrent rollout: one CUDA graph per step on GPU (launch-free replay),
-  // the same eager update elsewhere. fp32, like the rest of eval.
+  // the same eager update elsewhere. On GPU with train.bf16 (the default) the rollout runs on a
+  // bf16 copy of the weights (models/inference_copy.h) and returns fp32 memories; the rest of
+  // eval (frame encoding, decoding) stays fp32. train.bf16=false: fp32 throughout.
   std::shared_ptr<models::StudentRollout> rollout;
 };
 
-LoadedModel load_model(const std::string& path, const torch::Device& device) {
+LoadedModel load_model(const std::string& path, const torch::Device& device, bool bf16) {
   const auto dir = checkpoints::CheckpointStore::resolve(path);
   const auto checkpoint = checkpoints::Checkpoint::open(dir);
   const auto stored = config::parse_config(checkpoint.config(), dir.string() + "/manifest.yaml config");
@@ -67,7 +69,7 @@ LoadedModel load_model(const std::string& path, const torch::Device& device) {
     const bool distilled = stored.distill.weight > 0 && student_distillable(stored);
     model.result.kind = distilled ? ModelKind::kChimera : ModelKind::kKinaema;
     model.result.name = student_display_name(stored);
-    model.rollout = std::make_shared<models::StudentRollout>(model.student, device, /*bf16=*/false);
+    model.rollout = std::make_shared<models::StudentRollout>(model.student, device, bf16 && device.is_cuda());
     model.result.memory_values = model.student->memory_values();
   } else {
     throw std::invalid_argument(dir.string() + ": holds neither a teacher nor a student");
@@ -211,7 +213,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
   std::vector<LoadedModel> loaded;
   std::vector<std::string> names;
   for (const std::string& path : config.eval.checkpoints) {
-    loaded.push_back(load_model(path, device));
+    loaded.push_back(load_model(path, device, config.train.bf16));
     names.push_back(loaded.back().result.name);
   }
   if (config.eval.save_predictions) {

@@ -1,0 +1,41 @@
+#include "models/inference_copy.h"
+
+#include "models/kinaema.h"
+
+namespace chimera::models {
+
+StudentModel inference_copy(const StudentModel& source, const torch::Device& device, torch::Dtype dtype) {
+  torch::NoGradGuard no_grad;
+  // source->options already holds the fields the constructor derives; building from them again
+  // gives the same structure (the random init is overwritten just below).
+  StudentModel copy(source->options);
+  copy->to(device, dtype);
+  copy->eval();
+  fuse_memory_gate(copy);  // after to(): it keeps the views
+  refresh_inference_copy(copy, source);
+  return copy;
+}
+
+void refresh_inference_copy(const StudentModel& copy, const StudentModel& source) {
+  torch::NoGradGuard no_grad;
+  auto dst = copy->named_parameters(/*recurse=*/true);
+  const auto src = source->named_parameters(/*recurse=*/true);
+  TORCH_CHECK(dst.size() == src.size(), "inference copy: ", dst.size(), " parameters vs ", src.size());
+  for (const auto& item : src) {
+    auto* target = dst.find(item.key());
+    TORCH_CHECK(target, "inference copy: no parameter ", item.key());
+    target->copy_(item.value());  // in place: views (fused gate) and captured graphs stay valid
+  }
+  auto dst_buffers = copy->named_buffers(/*recurse=*/true);
+  for (const auto& item : source->named_buffers(/*recurse=*/true)) {
+    auto* target = dst_buffers.find(item.key());
+    TORCH_CHECK(target, "inference copy: no buffer ", item.key());
+    target->copy_(item.value());
+  }
+}
+
+void fuse_memory_gate(const StudentModel& model) {
+  if (auto kinaema = std::dynamic_pointer_cast<KinaemaImpl>(model->memory_)) kinaema->gate_->fuse_hidden_weights();
+}
+
+}  // namespace chimera::models

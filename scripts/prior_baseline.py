@@ -1,0 +1,64 @@
+#!/usr/bin/env python3
+"""Is a model better than knowing where queries usually are? Reads an eval's predictions.h5
+(chimera eval eval.save_predictions=true) and prints, per model and sequence length (Table 1's
+queries, memory_step == seq_len): its accuracy, the spread of its predicted translations, and
+the accuracy of two predictors that ignore the observations: the identity pose (zero
+translation, no rotation) and the best constant translation for these queries (their
+coordinate-wise median, with identity rotation; an oracle: it sees the answers).
+  scripts/prior_baseline.py PREDICTIONS.h5 [--markdown]"""
+import argparse
+
+import h5py
+import numpy as np
+
+THRESHOLDS = [(1.0, 10.0), (1.0, 90.0), (2.0, 90.0)]  # metres, degrees: Table 1's columns
+
+
+def identity_rotation_error_deg(true_rotation):
+    """Geodesic angle between identity and each (N, 3, 3) rotation."""
+    trace = np.trace(true_rotation, axis1=1, axis2=2)
+    return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def accuracies(translation_error, rotation_error):
+    return [100.0 * np.mean((translation_error < m) & (rotation_error < d)) for m, d in THRESHOLDS]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("predictions")
+    parser.add_argument("--markdown", action="store_true", help="a markdown table instead of text")
+    args = parser.parse_args()
+    with h5py.File(args.predictions, "r") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["model_names"][()]]
+        cols = {k: f[k][()] for k in ["model", "seq_len", "memory_step", "pred_translation", "true_translation",
+                                     "true_rotation", "translation_error_m", "rotation_error_deg"]}
+    rows = []
+    for m, name in enumerate(names):
+        for seq_len in sorted(set(cols["seq_len"].tolist())):
+            sel = (cols["model"] == m) & (cols["seq_len"] == seq_len) & (cols["memory_step"] == seq_len)
+            if not sel.any():
+                continue
+            true_t = cols["true_translation"][sel]
+            true_r_err = identity_rotation_error_deg(cols["true_rotation"][sel].reshape(-1, 3, 3))
+            spread = float(np.linalg.norm(cols["pred_translation"][sel].std(axis=0)))
+            rows.append((name, seq_len, int(sel.sum()),
+                         accuracies(cols["translation_error_m"][sel], cols["rotation_error_deg"][sel]), spread,
+                         float(np.linalg.norm(true_t.std(axis=0))),
+                         accuracies(np.linalg.norm(true_t, axis=1), true_r_err),
+                         accuracies(np.linalg.norm(true_t - np.median(true_t, axis=0), axis=1), true_r_err)))
+    fmt = lambda a: " / ".join(f"{x:.1f}" for x in a)
+    if args.markdown:
+        print("| Model | T | queries | model (1m/10°, 1m/90°, 2m/90°) | identity pose | best constant | "
+              "spread of predicted t (m) | spread of true t (m) |")
+        print("|:--|--:|--:|:-:|:-:|:-:|--:|--:|")
+        for name, t, n, acc, spread, true_spread, zero, const in rows:
+            print(f"| {name} | {t} | {n} | {fmt(acc)} | {fmt(zero)} | {fmt(const)} | {spread:.2f} | {true_spread:.2f} |")
+    else:
+        for name, t, n, acc, spread, true_spread, zero, const in rows:
+            print(f"{name:24s} T={t:4d} n={n:6d} model {fmt(acc):18s} identity {fmt(zero):18s} "
+                  f"best-constant {fmt(const):18s} spread pred {spread:.2f} m true {true_spread:.2f} m")
+
+
+if __name__ == "__main__":
+    main()
