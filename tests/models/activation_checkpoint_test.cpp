@@ -21,10 +21,13 @@
 
 #include "models/activation_checkpoint.h"
 #include "models/losses.h"
+#include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
 namespace {
+
+using testing::Bf16;
 
 using GradMap = std::map<std::string, torch::Tensor>;
 
@@ -405,20 +408,6 @@ TEST(ActivationCheckpoint, StoresLessBetweenForwardAndBackward) {
 }
 
 // ---- GPU, bf16 autocast (skipped without CUDA) -----------------------------------------------
-
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
-
-struct Bf16 {
-  Bf16() {
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, true);
-    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, at::kBFloat16);
-  }
-  ~Bf16() {
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, false);
-    at::autocast::clear_cache();
-  }
-};
 
 // bf16 and GPU reductions: the recompute runs the same bf16 kernels, but the kernels picked
 // under no-grad and under grad may differ (SDPA) and GPU backward sums in a nondeterministic

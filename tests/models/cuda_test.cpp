@@ -7,13 +7,11 @@
 
 #include "models/attention.h"
 #include "models/losses.h"
+#include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
 namespace {
-
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
 
 TEST(Attention, MasksOnGpuKernels_CUDA) {
   SKIP_WITHOUT_CUDA();

@@ -6,12 +6,10 @@
 #include <torch/torch.h>
 
 #include "models/gru_gate.h"
+#include "tests/models/cuda_test_util.h"
 
 namespace chimera::models {
 namespace {
-
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
 
 // The old formulation: torch::nn::GRUCell after GRUCell, every one with hidden = `hidden`.
 torch::Tensor cells_one_by_one(GruGate& g, const torch::Tensor& input, const torch::Tensor& hidden) {

@@ -14,13 +14,11 @@
 #include "models/inference_copy.h"
 #include "models/kinaema.h"
 #include "models/student_step_graph.h"
+#include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
 namespace {
-
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
 
 double rel_error(const torch::Tensor& a, const torch::Tensor& b) {
   return ((a.to(torch::kFloat) - b.to(torch::kFloat)).norm() / b.to(torch::kFloat).norm().clamp_min(1e-12))

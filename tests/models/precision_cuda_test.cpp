@@ -7,25 +7,13 @@
 
 #include "models/attention.h"
 #include "models/history_transformer.h"
+#include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
 namespace {
 
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
-
-// bf16 autocast for a scope (the trainer's AutocastGuard, without depending on trainer/).
-struct Bf16 {
-  Bf16() {
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, true);
-    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, at::kBFloat16);
-  }
-  ~Bf16() {
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, false);
-    at::autocast::clear_cache();
-  }
-};
+using testing::Bf16;
 
 // Relative error |a - b| / |b| over the whole tensor.
 double rel_error(const torch::Tensor& a, const torch::Tensor& b) {

@@ -4,13 +4,11 @@
 #include <torch/torch.h>
 
 #include "models/student_step_graph.h"
+#include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
 namespace {
-
-#define SKIP_WITHOUT_CUDA() \
-  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device"
 
 // M_0..M_T and the decoded poses of the plain loop.
 struct Reference {

@@ -66,8 +66,15 @@ def test_usr1_checkpoints_exits_75_and_resumes(tmp_path):
     env = mpi_env(tmp_path, CHIMERA_BIN=str(STANDIN))
     proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    deadline = time.time() + 30
-    while not (out / "latest").exists() and time.time() < deadline:
+    # Signal only once both ranks have their USR1 trap (they log "start" right after setting
+    # it) and a checkpoint exists: under load one rank can start seconds after the other, and
+    # a USR1 before its trap would kill it.
+    def both_started():
+        log = out / "events.log"
+        started = {e["rank"] for e in events(out) if "start" in e} if log.exists() else set()
+        return started == {"0", "1"} and (out / "latest").exists()
+    deadline = time.time() + 60
+    while not both_started() and time.time() < deadline:
         time.sleep(0.1)
     # mpirun.sh exec's mpirun, which forwards SIGUSR1 to every rank.
     proc.send_signal(signal.SIGUSR1)

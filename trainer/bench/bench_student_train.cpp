@@ -7,7 +7,8 @@
 // already on the device (host->device copies are excluded, as in bench/reference; the loader's
 // are pinned and asynchronous). Forward + backward of the whole rollout, memory detached every
 // distill.bptt steps (0 = at each segment end), each piece back-propagated when complete; no
-// optimizer step.
+// optimizer step (timed); the ATen ops of one more step, untimed, are counted with the session's
+// optimizer part added (CountedStep, bench_util.h).
 //
 // FLOPs per sequence: N*T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
 // training = 3 x forward. MFU against --peak-flops.
@@ -86,6 +87,13 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                                                      o.memory.dim / o.memory.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device))
           .set("loss", loss.item<double>());
+      // distill_step interleaves forward and backward (one backward per detached piece): one phase.
+      CountedStep counted(*student, args.config, device);
+      ctx.reducer = &counted.reducer();  // the earlier pieces' backward under no_sync, as in distill
+      trainer::distill_step(ctx, batch, ends, targets);
+      ctx.reducer = nullptr;
+      counted.mark("forward_backward");
+      counted.finish(record);
     }
   }
 }

@@ -1,7 +1,9 @@
 // `chimera bench teacher-train`: throughput of one teacher training step (forward + backward,
 // L_RPE + L_MIM, no optimizer step) at batch 32 (--batch-sizes; default train.batch_size) and
 // T in {100, 200, 400} (--lengths), with train.queries (--queries) query images per sequence, on
-// random inputs of the configured sizes. Reports sequences/s, tokens/s (frames/s) and MFU.
+// random inputs of the configured sizes. Reports sequences/s, tokens/s (frames/s) and MFU, and
+// the ATen ops of one more step, untimed, with the session's optimizer part added (CountedStep,
+// bench_util.h: forward, backward, grad sync + clip, AdamW).
 //
 // FLOPs (models/model_stats.h counts the matrix products of one forward, multiply-add = 2):
 //   per sequence: T * observation_encoder + history_transformer(T) + pose_decoder(S tokens, Q)
@@ -48,18 +50,17 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       const auto goals = torch::randn({b, q, 3, side, side}, f), target = torch::randn({b, q, 12}, f);
       const auto valid = torch::ones({b, q}, f.dtype(torch::kBool));
       const auto mask = teacher->mim_mask(goals);
+      auto forward = [&] {
+        trainer::AutocastGuard autocast(device, bf16);
+        const auto obs = teacher->encode_frames(images, odometry);
+        const auto memory = teacher->memory(obs);
+        const auto rpe = models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
+        const auto mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
+        return rpe + mim;
+      };
       auto step = [&] {
         teacher->zero_grad(/*set_to_none=*/true);
-        torch::Tensor loss;
-        {
-          trainer::AutocastGuard autocast(device, bf16);
-          const auto obs = teacher->encode_frames(images, odometry);
-          const auto memory = teacher->memory(obs);
-          const auto rpe = models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
-          const auto mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
-          loss = rpe + mim;
-        }
-        loss.backward();
+        forward().backward();
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
@@ -82,6 +83,12 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
           .set("sdpa_kernel_vit", sdpa_kernel_for(device, bf16, 1, o.obs.vit.heads, 1 + o.obs.vit.num_patches(),
                                                   o.obs.vit.embed_dim / o.obs.vit.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device));
+      CountedStep counted(*teacher, args.config, device);
+      const auto loss = forward();
+      counted.mark("forward");
+      loss.backward();
+      counted.mark("backward");
+      counted.finish(record);
     }
   }
 }

@@ -24,7 +24,10 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
+#include "launch/local_communicator.h"
 #include "launch/world.h"
+#include "trainer/grad_reducer.h"
+#include "trainer/optimizer.h"
 #include "trainer/training_session.h"
 
 extern char** environ;
@@ -135,6 +138,62 @@ double set_step_throughput(Record& record, const std::vector<double>& samples, i
       .set("peak_flops", args.peak_flops)
       .set("mfu", sec > 0 ? flops / sec / args.peak_flops : 0.0);
   return med;
+}
+
+CountedStep::CountedStep(torch::nn::Module& module, const config::Config& config, const c10::Device& device)
+    : module_(module), config_(config) {
+  {
+    torch::NoGradGuard no_grad;
+    for (const auto& p : module.parameters()) saved_.push_back(p.detach().clone());
+  }
+  module.zero_grad(/*set_to_none=*/true);
+  reducer_ = std::make_unique<trainer::GradReducer>(module, std::make_shared<launch::LocalCommunicator>(device.type()));
+  optimizer_ = trainer::make_adamw(module, config.optim);
+  // AdamW creates its state (exp_avg, exp_avg_sq) at the first step: do that one uncounted, as
+  // every step of a run but the first finds it there (the weights are restored in finish()).
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : module.parameters()) {
+      if (p.requires_grad()) p.mutable_grad() = torch::zeros_like(p);
+    }
+  }
+  optimizer_->step();
+  module.zero_grad(/*set_to_none=*/true);
+  counter_.emplace();
+}
+
+CountedStep::~CountedStep() = default;
+
+void CountedStep::mark(const std::string& phase) {
+  const OpCounts now = counter_->counts();
+  phases_.emplace_back(phase, now - last_);
+  last_ = now;
+}
+
+void CountedStep::finish(Record& record) {
+  reducer_->finalize();
+  reducer_->clip_grad_norm(config_.optim.clip_norm);
+  mark("grad_sync");
+  optimizer_->step();
+  optimizer_->zero_grad();
+  mark("optimizer");
+  const OpCounts total = counter_->counts();
+  counter_.reset();
+  {
+    torch::NoGradGuard no_grad;
+    const auto params = module_.parameters();
+    for (size_t i = 0; i < params.size(); ++i) params[i].copy_(saved_[i]);
+  }
+  module_.zero_grad(/*set_to_none=*/true);
+  for (const auto& [phase, counts] : phases_) record.set("aten_ops_" + phase, counts.ops);
+  record.set("aten_ops_per_step", total.ops)
+      .set("aten_top_level_ops_per_step", total.top_level)
+      .set("aten_leaf_ops_per_step", total.leaf)
+      .set("aten_ops_in_autograd_nodes", total.in_backward)
+      .set("autograd_nodes_per_step", total.backward_nodes)
+      .set("sync_ops_per_step", total.syncs)
+      .set("sync_ops", total.syncs ? total.sync_summary() : std::string("none"))
+      .set("top_ops", total.top_summary(6));
 }
 
 std::vector<int64_t> or_default(const std::vector<int64_t>& values, std::vector<int64_t> fallback) {

@@ -12,13 +12,22 @@
 #include <c10/core/Device.h>
 
 #include <functional>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "trainer/bench/bench_report.h"
+#include "trainer/bench/op_counter.h"
 
 namespace torch::nn {
 class Module;
+}
+namespace torch::optim {
+class AdamW;
+}
+namespace chimera::trainer {
+class GradReducer;
 }
 
 namespace chimera::bench {
@@ -62,6 +71,44 @@ std::vector<int64_t> or_default(const std::vector<int64_t>& values, std::vector<
 // The parameter bytes of `module` in the compute dtype (bf16 = 2 bytes per value, else the
 // stored element size): what one forward must read from memory at least.
 int64_t weight_bytes(const torch::nn::Module& module, bool bf16);
+
+// One extra, untimed training step whose ATen ops are counted (op_counter.h), with what
+// TrainingSession::run adds to the stage's forward + backward at world size 1: the GradReducer's
+// hooks (each gradient copied into its bucket during backward), finalize, clip_grad_norm
+// (optim.clip_norm), AdamW (trainer/optimizer.h) step and zero_grad. The weights are restored
+// afterwards, so later measurements start from the same model.
+//
+//   CountedStep counted(*model, args.config, device);
+//   ...forward...;     counted.mark("forward");
+//   loss.backward();   counted.mark("backward");
+//   counted.finish(record);
+//
+// Record fields: aten_ops_<phase> for each mark, aten_ops_grad_sync (finalize + clip),
+// aten_ops_optimizer (step + zero_grad), and over the whole step aten_ops_per_step (every
+// dispatcher call, nested ones included), aten_top_level_ops_per_step, aten_leaf_ops_per_step
+// (~ kernels, plus views), aten_ops_in_autograd_nodes, autograd_nodes_per_step,
+// sync_ops_per_step (host waits on CUDA: item, nonzero, ...) with sync_ops naming them, and
+// top_ops (the most frequent top-level ops).
+class CountedStep {
+ public:
+  CountedStep(torch::nn::Module& module, const config::Config& config, const c10::Device& device);
+  ~CountedStep();
+  trainer::GradReducer& reducer() { return *reducer_; }
+  // The ops since the previous mark (or the start) belong to `phase`.
+  void mark(const std::string& phase);
+  // Runs the session's part of the step (counted), stops counting, sets the fields, restores the weights.
+  void finish(Record& record);
+
+ private:
+  torch::nn::Module& module_;
+  const config::Config& config_;
+  std::vector<at::Tensor> saved_;
+  std::unique_ptr<trainer::GradReducer> reducer_;
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+  std::optional<OpCounter> counter_;
+  OpCounts last_;
+  std::vector<std::pair<std::string, OpCounts>> phases_;
+};
 
 // Runs bench/reference/bench_reference.py (interpreter: $CHIMERA_PYTHON, else the CHIMERA_PYTHON
 // define) for `case_name` with the same resolved config, device and measured points, and merges

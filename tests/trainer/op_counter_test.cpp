@@ -1,0 +1,77 @@
+// The benchmarks' ATen op counter (trainer/bench/op_counter.h): hand-countable programs.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "trainer/bench/op_counter.h"
+
+namespace chimera::bench {
+namespace {
+
+TEST(OpCounter, CountsTopLevelCallsByName) {
+  const auto a = torch::ones({4}), b = torch::ones({4});
+  OpCounter counter;
+  auto c = a + b;  // aten::add
+  c = c * b;       // aten::mul
+  c = c + a;       // aten::add
+  const OpCounts n = counter.counts();
+  EXPECT_EQ(n.top_level, 3);
+  EXPECT_EQ(n.top_names.at("aten::add"), 2);
+  EXPECT_EQ(n.top_names.at("aten::mul"), 1);
+  EXPECT_EQ(n.syncs, 0);
+  EXPECT_EQ(n.backward_nodes, 0);
+  EXPECT_GE(n.ops, n.top_level);
+  EXPECT_EQ(n.top_summary(1), "aten::add x2");
+}
+
+TEST(OpCounter, ItemIsOneSyncEvenThoughItCallsLocalScalarDense) {
+  const auto a = torch::ones({3});
+  OpCounter counter;
+  const double s = a.sum().item<double>();
+  const OpCounts n = counter.counts();
+  EXPECT_DOUBLE_EQ(s, 3.0);
+  EXPECT_EQ(n.syncs, 1);  // aten::item, its nested aten::_local_scalar_dense not counted again
+  EXPECT_EQ(n.sync_summary(), "aten::item x1");
+  EXPECT_TRUE(is_sync_op("aten::nonzero"));
+  EXPECT_FALSE(is_sync_op("aten::add"));
+}
+
+TEST(OpCounter, CountsAutogradNodesAndTheOpsInsideThem) {
+  const auto w = torch::ones({2}, torch::requires_grad());
+  const auto x = torch::full({2}, 3.0);
+  const auto loss = (w * x).sum();  // MulBackward0, SumBackward0, AccumulateGrad
+  OpCounter counter;
+  loss.backward();
+  const OpCounts n = counter.counts();
+  EXPECT_TRUE(torch::equal(w.grad(), x));
+  EXPECT_GE(n.backward_nodes, 3);
+  EXPECT_GT(n.in_backward, 0);
+  EXPECT_LE(n.in_backward, n.ops);
+}
+
+TEST(OpCounter, DifferencesSplitPhasesAndOnlyOneCounterAtATime) {
+  const auto a = torch::ones({2});
+  OpCounter counter;
+  auto b = a + a;
+  const OpCounts first = counter.counts();
+  b = b.exp();
+  b = b.exp();
+  const OpCounts second = counter.counts() - first;
+  EXPECT_EQ(first.top_level, 1);
+  EXPECT_EQ(second.top_level, 2);
+  EXPECT_EQ(second.top_names.count("aten::add"), 0u);  // zero entries are dropped
+  EXPECT_EQ(second.top_names.at("aten::exp"), 2);
+  EXPECT_THROW(OpCounter another, c10::Error);
+}
+
+TEST(OpCounter, CountsNothingAfterItStops) {
+  const auto a = torch::ones({2});
+  { OpCounter counter; }
+  auto b = a + a;
+  OpCounter counter;
+  EXPECT_EQ(counter.counts().ops, 0);
+  b = b + a;
+  EXPECT_EQ(counter.counts().top_level, 1);
+}
+
+}  // namespace
+}  // namespace chimera::bench
