@@ -2,6 +2,7 @@
 
 #include <c10/core/Event.h>
 #include <c10/core/impl/VirtualGuardImpl.h>
+#include <c10/util/strides.h>
 #include <torch/csrc/autograd/function_hook.h>
 #include <torch/csrc/autograd/variable.h>
 
@@ -71,29 +72,51 @@ struct GradReducer::State {
   std::optional<c10::Event> exposed_begin, exposed_end;
   int64_t exposed_step = -1;
 
-  torch::Tensor view(size_t i) {
-    return flats[param_bucket[i]].narrow(0, param_offset[i], params[i].numel());
+  // Parameter i's slice of its bucket, shaped like the parameter (made once, see make_aliases).
+  std::vector<torch::Tensor> aliases;
+
+  // Not autograd views (set_ on the bucket's storage): torch::optim::Optimizer::zero_grad()
+  // detaches gradients in place, which autograd forbids for views.
+  void make_aliases() {
+    torch::NoGradGuard no_grad;
+    for (size_t i = 0; i < params.size(); ++i) {
+      const auto& flat = flats[param_bucket[i]];
+      const auto& p = params[i];
+      aliases.push_back(torch::empty({0}, flat.options())
+                            .set_(flat.storage(), flat.storage_offset() + param_offset[i], p.sizes(),
+                                  c10::contiguous_strides(p.sizes())));
+    }
   }
 
-  // Copies parameter i's gradient (scaled) into its bucket; launches buckets that are now complete.
+  // Whether parameter i's .grad() is its bucket view already (bound by finalize() and kept by
+  // zero_grad(set_to_none=false) or no_sync accumulation): autograd then accumulated into it.
+  bool bound(size_t i) const {
+    const auto& grad = params[i].grad();
+    return grad.defined() && grad.data_ptr() == aliases[i].data_ptr() && grad.is_contiguous();
+  }
+
+  // Brings parameter i's gradient into its bucket (unscaled: the bucket is scaled as a whole
+  // at launch); launches buckets that are now complete.
   void mark_ready(size_t i, bool from_hook) {
     TORCH_CHECK(!ready[i], "GradReducer: parameter '", names[i],
                 "' received a gradient twice in one step: run one synchronized backward per step and wrap the "
                 "earlier ones in no_sync()");
     ready[i] = 1;
     const auto& grad = params[i].grad();
-    auto v = view(i);
-    if (grad.defined()) {
-      TORCH_CHECK(grad.layout() == torch::kStrided, "GradReducer: sparse gradient for '", names[i], "'");
-      at::mul_out(v, grad.reshape({-1}), scale);  // average while copying
-    } else {
-      v.zero_();
+    if (!bound(i)) {
+      if (grad.defined()) {
+        TORCH_CHECK(grad.layout() == torch::kStrided, "GradReducer: sparse gradient for '", names[i], "'");
+        aliases[i].copy_(grad);
+      } else {
+        aliases[i].zero_();
+      }
     }
     if (--pending[param_bucket[i]] == 0) launch_ready(from_hook);
   }
 
   void launch_ready(bool from_hook) {
     while (next_launch < layout.size() && pending[next_launch] == 0) {
+      if (scale != 1.0) flats[next_launch].mul_(scale);  // the average: one op per bucket, not per parameter
       works[next_launch] =
           comm->all_reduce_async(flats[next_launch], launch::ReduceOp::kSum, "grad bucket " + std::to_string(next_launch));
       ++next_launch;
@@ -198,6 +221,7 @@ GradReducer::GradReducer(NamedTensors parameters, NamedTensors buffers, launch::
     s.stats.bytes += bucket.numel * static_cast<int64_t>(c10::elementSize(bucket.dtype));
   }
   s.stats.buckets = static_cast<int64_t>(s.layout.size());
+  s.make_aliases();
   s.ready.assign(s.params.size(), 0);
   s.pending.assign(s.layout.size(), 0);
   s.works.resize(s.layout.size());
@@ -351,13 +375,10 @@ void GradReducer::finalize() {
     end->record(impl.getStream(s.layout.front().device));
   }
   const auto waited = std::chrono::steady_clock::now();
+  // .grad() becomes a view of the reduced bucket (DDP's gradient_as_bucket_view): no copy back,
+  // and clip_grad_norm / zero_grad work on the few buckets instead of every parameter.
   for (size_t i = 0; i < s.params.size(); ++i) {
-    auto reduced = s.view(i).view(s.params[i].sizes());
-    if (s.params[i].grad().defined()) {
-      s.params[i].mutable_grad().copy_(reduced);
-    } else {
-      s.params[i].mutable_grad() = reduced.clone();
-    }
+    if (!s.bound(i)) s.params[i].mutable_grad() = s.aliases[i];
   }
   s.stats.buckets_launched_in_backward = s.launched_in_backward;
   s.stats.unused_parameters = unused;
@@ -376,21 +397,32 @@ void GradReducer::finalize() {
   s.reset_step();
 }
 
+void GradReducer::zero_grad() {
+  auto& s = *state_;
+  torch::NoGradGuard no_grad;
+  std::lock_guard<std::mutex> lock(s.mutex);
+  for (auto& flat : s.flats) flat.zero_();
+  for (size_t i = 0; i < s.params.size(); ++i) {
+    if (!s.bound(i)) s.params[i].mutable_grad() = s.aliases[i];
+  }
+}
+
 double GradReducer::clip_grad_norm(double max_norm) {
   auto& s = *state_;
   torch::NoGradGuard no_grad;
   if (s.params.empty()) return 0;
-  std::vector<torch::Tensor> norms;
-  for (const auto& p : s.params) {
-    if (p.grad().defined()) norms.push_back(torch::linalg_vector_norm(p.grad(), 2, {}, false, torch::kFloat));
+  // After finalize() every .grad() is a view of its bucket and the buckets hold exactly the
+  // gradients (no padding): norms and scaling per bucket.
+  for (size_t i = 0; i < s.params.size(); ++i) {
+    TORCH_CHECK(s.bound(i), "GradReducer: clip_grad_norm() needs finalize() first (the .grad() of '", s.names[i],
+                "' is not its reduced bucket)");
   }
-  if (norms.empty()) return 0;
+  std::vector<torch::Tensor> norms;
+  for (const auto& flat : s.flats) norms.push_back(torch::linalg_vector_norm(flat, 2, {}, false, torch::kFloat));
   const double total = torch::linalg_vector_norm(torch::stack(norms), 2, {}, false, torch::kFloat).item<double>();
   if (max_norm > 0 && std::isfinite(total) && total > max_norm) {
     const double coef = max_norm / (total + 1e-6);
-    for (const auto& p : s.params) {
-      if (p.grad().defined()) p.grad().mul_(coef);
-    }
+    for (auto& flat : s.flats) flat.mul_(coef);
   }
   return total;
 }

@@ -4,20 +4,25 @@
 //
 // Parameters are grouped into flat buckets (grad_buckets.h). A hook on each
 // parameter's gradient accumulator fires when backward has produced its
-// gradient; the hook copies it, multiplied by grad_scale (1/world: the
-// average), into its bucket, and a full bucket's all-reduce (sum) is launched
-// at once, while backward goes on computing earlier layers. Buckets launch
-// strictly in bucket order, so every rank issues the same collectives in the
-// same order. finalize() fills the parameters that got no gradient this step
-// with their existing gradient or zeros (an unused parameter never deadlocks),
-// waits for every bucket and copies the averaged gradients back into .grad().
+// gradient; the hook copies it into its bucket (unless .grad() already is its
+// bucket view, see below), and a full bucket is scaled by grad_scale (1/world:
+// the average) and all-reduced (sum) at once, while backward goes on computing
+// earlier layers. Buckets launch strictly in bucket order, so every rank issues
+// the same collectives in the same order. finalize() fills the parameters that
+// got no gradient this step with their existing gradient or zeros (an unused
+// parameter never deadlocks), waits for every bucket and makes each .grad() a
+// view of its averaged bucket (PyTorch DDP's gradient_as_bucket_view: no copy
+// back; clip_grad_norm scales a few buckets, not every parameter). The view
+// stays bound until optimizer.zero_grad(set_to_none=true) drops it; after
+// reducer.zero_grad() (or set_to_none=false) autograd accumulates straight into
+// the bucket and the hook copies nothing.
 //
 // Per step:
 //   for each micro-batch but the last:  { auto guard = reducer.no_sync(); loss.backward(); }
 //   loss.backward();                      // buckets all-reduce during this one
 //   reducer.finalize();                   // gradients now averaged, identical on every rank
 //   double norm = reducer.clip_grad_norm(max_norm);  // global norm, before clipping
-//   optimizer.step(); optimizer.zero_grad();
+//   optimizer.step(); reducer.zero_grad();   // or optimizer.zero_grad()
 //
 // Construct after the model is on its device (hooks bind to those tensors),
 // then call broadcast_parameters() once so every rank starts from rank 0's
@@ -107,6 +112,11 @@ class GradReducer {
   // only). A non-finite norm is returned as is and nothing is scaled (the
   // loop skips that step). Call after finalize(); no communication needed.
   double clip_grad_norm(double max_norm);
+
+  // Zeros the gradients for the next step: the buckets (one op each) with every .grad() bound
+  // to its bucket, so autograd accumulates straight into them. What optimizer.zero_grad()
+  // does, without an op per parameter. Not inside a step (between backward and finalize()).
+  void zero_grad();
 
   // CPU: measured in finalize() on the host. CUDA: the time the compute
   // stream idled waiting for the all-reduces, known once the GPU got there,

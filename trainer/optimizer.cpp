@@ -2,7 +2,7 @@
 
 namespace chimera::trainer {
 
-std::unique_ptr<torch::optim::AdamW> make_adamw(const std::vector<torch::Tensor>& decayed,
+std::unique_ptr<FusedAdamW> make_adamw(const std::vector<torch::Tensor>& decayed,
                                                 const std::vector<torch::Tensor>& not_decayed,
                                                 const config::OptimConfig& options) {
   auto base = torch::optim::AdamWOptions(options.lr)
@@ -16,10 +16,10 @@ std::unique_ptr<torch::optim::AdamW> make_adamw(const std::vector<torch::Tensor>
     no_decay.weight_decay(0.0);
     groups.emplace_back(not_decayed, std::make_unique<torch::optim::AdamWOptions>(no_decay));
   }
-  return std::make_unique<torch::optim::AdamW>(std::move(groups), base);
+  return std::make_unique<FusedAdamW>(std::move(groups), base);
 }
 
-std::unique_ptr<torch::optim::AdamW> make_adamw(torch::nn::Module& module, const config::OptimConfig& options) {
+std::unique_ptr<FusedAdamW> make_adamw(torch::nn::Module& module, const config::OptimConfig& options) {
   std::vector<torch::Tensor> decayed, not_decayed;
   for (const auto& parameter : module.parameters(/*recurse=*/true)) {
     if (!parameter.requires_grad()) continue;

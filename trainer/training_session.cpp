@@ -169,7 +169,7 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
 
     const bool apply = guard_.accept(loss, grad_norm, step);
     if (apply) optimizer_->step();
-    optimizer_->zero_grad();
+    reducer_->zero_grad();
     const int64_t done = step + 1;
 
     const auto reducer_stats = reducer_->stats();

@@ -323,5 +323,9 @@ def test_eval_predictions_of_two_ranks_are_those_of_one(evals):
         return {name: d[name][order] for name in PREDICTION_COLUMNS}
 
     one, two = ordered(one), ordered(two)
+    # Each rank runs other batch sizes, so float32 sums round differently (~1e-7 relative). The
+    # angle is acos((tr - 1) / 2), which magnifies that by 1 / sin(angle): ~5e-5 deg at 140 deg,
+    # up to ~0.03 deg near 0 deg; a row of another query or episode would be off by degrees.
     for name in PREDICTION_COLUMNS:
-        np.testing.assert_allclose(two[name], one[name], rtol=0, atol=1e-5, err_msg=name)
+        atol = 0.05 if name == "rotation_error_deg" else 1e-5
+        np.testing.assert_allclose(two[name], one[name], rtol=0, atol=atol, err_msg=name)

@@ -80,6 +80,20 @@ save() {  # save STEP REASON (rank 0 writes, like Chimera's rank-0 file side eff
   log "checkpoint step=$1 reason=$2"
 }
 
+# Stand-in for the collective save's closing barrier on rank 0: the others must have finished
+# their part before rank 0 exits, or mpirun/srun kills them on seeing its exit code first.
+wait_for_others() {
+  local i r done_ranks
+  for ((i = 0; i < 100; i++)); do
+    done_ranks=0
+    for ((r = 1; r < world; r++)); do
+      grep -q "^rank=$r .* checkpoint step=$1 " "$out/events.log" 2>/dev/null && done_ranks=$((done_ranks + 1))
+    done
+    [ "$done_ranks" -eq $((world - 1)) ] && return 0
+    sleep 0.1 || true
+  done
+}
+
 step=0
 if [ "$resume" = auto ] && [ -f "$out/latest" ]; then
   step=$(cat "$out/$(cat "$out/latest")/state")
@@ -106,6 +120,7 @@ while [ "$step" -lt "$steps" ]; do
   if [ "$rank" -eq 0 ] && [ -n "$reason" ]; then
     echo "$run_tag $step" >"$out/stop"
     save "$step" "$reason"
+    wait_for_others "$step"
     log "exit=75 step=$step"
     exit 75
   fi

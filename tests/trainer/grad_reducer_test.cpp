@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <set>
 #include <thread>
 
 #include "launch/world.h"
@@ -311,6 +312,43 @@ TEST(GradReducer, TwoBackwardsWithoutNoSyncIsAnError) {
   auto batch = global_batch(4, 0);
   loss_of(model, batch.x, batch.y).backward();
   EXPECT_ANY_THROW(loss_of(model, batch.x, batch.y).backward());
+}
+
+// finalize() makes each .grad() an alias of its reduced bucket (no copy back); the optimizer's
+// zero_grad either drops it (set_to_none) or zeros it in place, as reducer.zero_grad() zeros
+// the buckets, after which autograd accumulates straight into them. Each way gives the
+// gradients (clipped) and the weights of a plain backward.
+TEST(GradReducer, GradientsAreBucketViewsWhicheverWayTheyAreZeroed) {
+  auto c = comm();
+  enum Zero { kOptimizerSetToNone, kOptimizerZeros, kReducer };
+  for (const Zero zero : {kOptimizerSetToNone, kOptimizerZeros, kReducer}) {
+    auto model = make_model(51);
+    GradReducer reducer(*model, c, small_buckets());
+    reducer.broadcast_parameters();
+    auto reference = make_model(51);
+    torch::optim::SGD opt(model->parameters(), torch::optim::SGDOptions(0.1));
+    torch::optim::SGD ref_opt(reference->parameters(), torch::optim::SGDOptions(0.1));
+    for (int step = 0; step < 3; ++step) {
+      auto batch = global_batch(4, step);  // the same rows on every rank: the average is the local gradient
+      if (zero == kReducer) reducer.zero_grad();
+      else opt.zero_grad(/*set_to_none=*/zero == kOptimizerSetToNone);
+      loss_of(model, batch.x, batch.y).backward();
+      reducer.finalize();
+      reducer.clip_grad_norm(0.05);
+      ref_opt.zero_grad();
+      loss_of(reference, batch.x, batch.y).backward();
+      torch::nn::utils::clip_grad_norm_(reference->parameters(), 0.05);
+      EXPECT_LE(max_abs_diff(grads(*model), grads(*reference)), 1e-6) << "step " << step << " zeroing " << zero;
+      // The gradients share one storage per bucket (each had its own before finalize).
+      std::set<const void*> storages;
+      for (const auto& p : model->parameters()) storages.insert(p.grad().storage().data());
+      EXPECT_EQ(storages.size(), reducer.buckets().size());
+      EXPECT_GT(reducer.buckets().size(), 1u);
+      opt.step();
+      ref_opt.step();
+    }
+    EXPECT_LE(max_abs_diff(values(*model), values(*reference)), 1e-6);
+  }
 }
 
 }  // namespace

@@ -175,7 +175,7 @@ void CountedStep::finish(Record& record) {
   reducer_->clip_grad_norm(config_.optim.clip_norm);
   mark("grad_sync");
   optimizer_->step();
-  optimizer_->zero_grad();
+  reducer_->zero_grad();
   mark("optimizer");
   const OpCounts total = counter_->counts();
   counter_.reset();
@@ -185,7 +185,9 @@ void CountedStep::finish(Record& record) {
     for (size_t i = 0; i < params.size(); ++i) params[i].copy_(saved_[i]);
   }
   module_.zero_grad(/*set_to_none=*/true);
-  for (const auto& [phase, counts] : phases_) record.set("aten_ops_" + phase, counts.ops);
+  for (const auto& [phase, counts] : phases_) {
+    record.set("aten_ops_" + phase, counts.ops).set("top_ops_" + phase, counts.top_summary(4));
+  }
   record.set("aten_ops_per_step", total.ops)
       .set("aten_top_level_ops_per_step", total.top_level)
       .set("aten_leaf_ops_per_step", total.leaf)

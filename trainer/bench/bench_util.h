@@ -83,7 +83,7 @@ int64_t weight_bytes(const torch::nn::Module& module, bool bf16);
 //   loss.backward();   counted.mark("backward");
 //   counted.finish(record);
 //
-// Record fields: aten_ops_<phase> for each mark, aten_ops_grad_sync (finalize + clip),
+// Record fields: aten_ops_<phase> and top_ops_<phase> for each mark, aten_ops_grad_sync (finalize + clip),
 // aten_ops_optimizer (step + zero_grad), and over the whole step aten_ops_per_step (every
 // dispatcher call, nested ones included), aten_top_level_ops_per_step, aten_leaf_ops_per_step
 // (~ kernels, plus views), aten_ops_in_autograd_nodes, autograd_nodes_per_step,

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstring>
 #include <mutex>
 #include <sstream>
 #include <unordered_set>
@@ -29,11 +30,18 @@ struct Frame {
   bool backward = false;  // an autograd node, else an op
   bool has_child = false;
   bool sync = false;  // this op or an enclosing one is a sync op
+  bool host_read = false;  // ... or an op listed by reads_scalars_on_cpu
   uint64_t generation = 0;
 };
 thread_local std::vector<Frame> t_stack;
 thread_local int64_t t_op_depth = 0;
 thread_local int64_t t_backward_depth = 0;
+
+// Ops whose CPU kernel reads device scalars with item() where the CUDA kernel reads them on
+// the device (at::_fused_adamw_'s step counts): their nested items are no syncs on a GPU.
+bool reads_scalars_on_cpu(const char* name) {
+  return std::strcmp(name, "aten::_fused_adamw_") == 0 || std::strcmp(name, "aten::_fused_adam_") == 0;
+}
 
 std::unique_ptr<at::ObserverContext> on_start(const at::RecordFunction& fn) {
   State* state = g_state.load(std::memory_order_acquire);
@@ -48,8 +56,11 @@ std::unique_ptr<at::ObserverContext> on_start(const at::RecordFunction& fn) {
     ++t_backward_depth;
   } else {
     const char* name = fn.name();
-    const bool sync = is_sync_op(name);
+    // Inside an op whose CPU kernel reads scalars with item() (see is_sync_op), nothing syncs.
+    const bool host_read = !t_stack.empty() && t_stack.back().host_read;
+    const bool sync = !host_read && is_sync_op(name);
     frame.sync = enclosing_sync || sync;
+    frame.host_read = host_read || reads_scalars_on_cpu(name);
     if (state) {
       ++state->ops;
       if (t_backward_depth > 0) ++state->in_backward;
@@ -84,6 +95,7 @@ void on_end(const at::RecordFunction& /*fn*/, at::ObserverContext* /*context*/) 
 }
 
 at::CallbackHandle g_handle = 0;
+
 
 }  // namespace
 

@@ -27,7 +27,8 @@ struct OpCounts {
   // Calls of ops that make the host wait for the device on CUDA (aten::item, _local_scalar_dense,
   // nonzero, is_nonzero, masked_select, equal, unique*, repeat_interleave), outermost only: an
   // item() that calls _local_scalar_dense counts once. Host<->device copies (.cpu()) are not
-  // visible here (on CPU they are no ops at all).
+  // visible here (on CPU they are no ops at all). The items the CPU kernel of
+  // at::_fused_adamw_ runs on its step counts are not counted (on CUDA the kernel reads them).
   int64_t syncs = 0;
   std::map<std::string, int64_t> sync_ops;   // syncs by (outermost) op name
   std::map<std::string, int64_t> top_names;  // top_level by op name

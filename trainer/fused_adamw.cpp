@@ -1,0 +1,63 @@
+#include "trainer/fused_adamw.h"
+
+#include <ATen/ops/_fused_adamw.h>
+
+#include <map>
+#include <tuple>
+#include <vector>
+
+namespace chimera::trainer {
+namespace {
+
+// The parameters of one group that take one _fused_adamw_ call: same device, dtype and
+// step count (the kernel reads the step as a tensor; one tensor serves them all).
+struct FusedBatch {
+  std::vector<torch::Tensor> params, grads, exp_avgs, exp_avg_sqs;
+};
+using BatchKey = std::tuple<std::string, c10::ScalarType, int64_t>;  // device, dtype, step after this update
+
+}  // namespace
+
+torch::Tensor FusedAdamW::step(LossClosure closure) {
+  torch::NoGradGuard no_grad;
+  torch::Tensor loss;
+  if (closure) {
+    at::AutoGradMode enable_grad(true);
+    loss = closure();
+  }
+  for (auto& group : param_groups()) {
+    auto& options = static_cast<torch::optim::AdamWOptions&>(group.options());
+    TORCH_CHECK(!options.amsgrad(), "FusedAdamW: amsgrad is not supported");
+    std::map<BatchKey, FusedBatch> batches;
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      TORCH_CHECK(!p.grad().is_sparse(), "FusedAdamW: sparse gradients are not supported");
+      auto& slot = state()[p.unsafeGetTensorImpl()];
+      if (!slot) {
+        auto fresh = std::make_unique<torch::optim::AdamWParamState>();
+        fresh->exp_avg(torch::zeros_like(p, at::MemoryFormat::Preserve));
+        fresh->exp_avg_sq(torch::zeros_like(p, at::MemoryFormat::Preserve));
+        slot = std::move(fresh);
+      }
+      auto& s = static_cast<torch::optim::AdamWParamState&>(*slot);
+      s.step(s.step() + 1);
+      auto& batch = batches[{p.device().str(), p.scalar_type(), s.step()}];
+      batch.params.push_back(p);
+      batch.grads.push_back(p.grad());
+      batch.exp_avgs.push_back(s.exp_avg());
+      batch.exp_avg_sqs.push_back(s.exp_avg_sq());
+    }
+    const auto [beta1, beta2] = options.betas();
+    for (auto& [key, batch] : batches) {
+      const auto step = torch::full({}, static_cast<double>(std::get<2>(key)),
+                                    batch.params.front().options().dtype(torch::kFloat32));
+      const std::vector<torch::Tensor> steps(batch.params.size(), step);
+      at::_fused_adamw_(batch.params, batch.grads, batch.exp_avgs, batch.exp_avg_sqs, /*max_exp_avg_sqs=*/{}, steps,
+                        options.lr(), beta1, beta2, options.weight_decay(), options.eps(), /*amsgrad=*/false,
+                        /*maximize=*/false);
+    }
+  }
+  return loss;
+}
+
+}  // namespace chimera::trainer
