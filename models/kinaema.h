@@ -30,6 +30,11 @@ class KinaemaImpl : public StudentMemoryImpl {
   torch::Tensor project_observations(const torch::Tensor& obs_token);
   // The update from that projection: memory (B, S, E), obs_proj (B, E) -> (B, S, E).
   torch::Tensor update_projected(const torch::Tensor& memory, const torch::Tensor& obs_proj);
+  // StudentMemoryImpl's split: project_observations and update_projected.
+  torch::Tensor prepare_observations(const torch::Tensor& obs) override { return project_observations(obs); }
+  torch::Tensor update_prepared(const torch::Tensor& memory, const torch::Tensor& prepared) override {
+    return update_projected(memory, prepared);
+  }
   // The memory itself: (B, S, E) (the decoder splits each slot into E / D tokens).
   torch::Tensor memory_tokens(const torch::Tensor& memory) override { return memory; }
 

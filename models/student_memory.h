@@ -104,6 +104,16 @@ class StudentMemoryImpl : public torch::nn::Module {
   virtual torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token) = 0;
   // memory (B, state...) -> (B, tokens, token_dim) for the pose decoder
   virtual torch::Tensor memory_tokens(const torch::Tensor& memory) = 0;
+  // A rollout's split of update() into what does not depend on the memory, done for all
+  // steps at once before the loop, and the rest, per step:
+  //   update(m, õ_t) == update_prepared(m, prepare_observations(õ)[:, t])
+  // obs (B, T, obs_dim) -> (B, T, prepared width); the default prepares nothing (identity).
+  // Kinaema: the õ half of its correction layer (one matmul for T steps instead of T).
+  virtual torch::Tensor prepare_observations(const torch::Tensor& obs) { return obs; }
+  // memory (B, state...), prepared (B, prepared width) -> (B, state...)
+  virtual torch::Tensor update_prepared(const torch::Tensor& memory, const torch::Tensor& prepared) {
+    return update(memory, prepared);
+  }
   torch::Tensor forward(const torch::Tensor& memory, const torch::Tensor& obs_token) {
     return update(memory, obs_token);
   }

@@ -36,6 +36,12 @@ torch::Tensor StudentModelImpl::update(const torch::Tensor& memory, const torch:
                      {memory, obs_token}, memory_->parameters());
 }
 
+torch::Tensor StudentModelImpl::update_prepared(const torch::Tensor& memory, const torch::Tensor& prepared) {
+  if (!checkpoint_update_) return memory_->update_prepared(memory, prepared);
+  return checkpoint1([this](const std::vector<torch::Tensor>& x) { return memory_->update_prepared(x[0], x[1]); },
+                     {memory, prepared}, memory_->parameters());
+}
+
 void StudentModelImpl::set_activation_checkpointing(const ActivationCheckpointing& setting) {
   const int64_t chunk = setting.encoder ? setting.encoder_chunk : 0;
   obs_encoder_->vit_->set_activation_checkpointing(chunk);

@@ -44,6 +44,11 @@ class StudentModelImpl : public torch::nn::Module {
   torch::Tensor init_memory(int64_t batch) const { return memory_->init_memory(batch); }  // (B, state...)
   // memory (B, state...), obs_token (B, obs_dim) -> (B, state...)
   torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& obs_token);
+  // The same update split for a rollout (StudentMemoryImpl::prepare_observations):
+  //   obs (B, T, obs_dim) -> prepared (B, T, ·), once; then per step
+  //   update_prepared(memory, prepared.select(1, t)) == update(memory, obs.select(1, t)).
+  torch::Tensor prepare_observations(const torch::Tensor& obs) { return memory_->prepare_observations(obs); }
+  torch::Tensor update_prepared(const torch::Tensor& memory, const torch::Tensor& prepared);
   // memory (B, state...), goal_images (B, Q, 3, H, W) -> (B, Q, 12)
   torch::Tensor decode(const torch::Tensor& memory, const torch::Tensor& goal_images) {
     return decoder_->forward(memory_->memory_tokens(memory), goal_images);

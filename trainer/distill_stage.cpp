@@ -58,12 +58,14 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   for (size_t p = 0; p < points.size(); ++p) {
     const int64_t piece_end = points[p];
     AutocastGuard autocast(device, config.train.bf16);
-    const auto obs = student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
-                                            odometry.narrow(1, piece_start, piece_end - piece_start));
+    // The memory-independent part of every update of the piece at once (Kinaema: the õ half of
+    // its correction layer, one matmul instead of one per step, forward and backward).
+    const auto obs = student->prepare_observations(student->encode_frames(
+        images.narrow(1, piece_start, piece_end - piece_start), odometry.narrow(1, piece_start, piece_end - piece_start)));
     for (int64_t t = piece_start; t < piece_end; ++t) {
       // With train.activation_checkpointing=full each update is one recompute node: the piece
       // keeps only M_t per step for its backward (models/student_model.cpp).
-      memory = student->update(memory, obs.select(1, t - piece_start));
+      memory = student->update_prepared(memory, obs.select(1, t - piece_start));
       if (next_end < ends.size() && t + 1 == ends[next_end]) {
         const data::QuerySet& q = batch.queries[next_end];
         const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);

@@ -186,6 +186,37 @@ TEST(StudentMemory, UpdateIsConstantInTime) {
   }
 }
 
+// The rollout split (prepare_observations once, update_prepared per step) is the same update,
+// values and gradients; Kinaema's prepared input is the correction's õ half (width E).
+TEST(StudentMemory, PreparedUpdateEqualsUpdate) {
+  for (const auto& kind : kKinds) {
+    SCOPED_TRACE(kind);
+    torch::manual_seed(2);
+    const auto o = tiny_memory_options(kind);
+    auto mem = make_student_memory(o);
+    const auto obs = torch::randn({2, 5, o.obs_dim});  // (B, T, obs_dim)
+    const auto prepared = mem->prepare_observations(obs);
+    if (kind == "kinaema") EXPECT_EQ(prepared.size(-1), o.dim);
+    auto run = [&](bool split) {
+      mem->zero_grad();
+      torch::Tensor m = mem->init_memory(2);
+      const auto x = split ? mem->prepare_observations(obs) : obs;
+      for (int64_t t = 0; t < 5; ++t) {
+        m = split ? mem->update_prepared(m, x.select(1, t)) : mem->update(m, x.select(1, t));
+      }
+      m.pow(2).sum().backward();
+      std::vector<torch::Tensor> out = {m.detach()};
+      for (const auto& p : mem->parameters()) out.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+      return out;
+    };
+    const auto plain = run(false), split = run(true);
+    ASSERT_EQ(plain.size(), split.size());
+    for (size_t i = 0; i < plain.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(plain[i], split[i], 1e-5, 1e-6)) << (i ? "gradient " : "memory ") << i;
+    }
+  }
+}
+
 // ---- LRU -----------------------------------------------------------------------------------
 
 TEST(LruMemory, StableRingInit) {
