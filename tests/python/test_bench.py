@@ -6,11 +6,13 @@ must have exactly our parameter counts: at paper sizes (counted on the meta devi
 allocated) and at the tiny config against `chimera info`.
 """
 import json
+import shutil
+import subprocess
 import sys
 
 import pytest
 
-from conftest import SOURCE_DIR, run_chimera
+from conftest import CHIMERA_BIN, SOURCE_DIR, run_chimera
 
 sys.path.insert(0, str(SOURCE_DIR / "bench" / "reference"))
 import bench_reference  # noqa: E402
@@ -115,6 +117,51 @@ def test_reference_ratio(case, extra):
         assert r["speedup_vs_ref"] == pytest.approx(1 / r["ratio_ours_over_ref"], rel=1e-4)
     # The same parameter count on both sides.
     assert {r["params"] for r in ours} == {r["params"] for r in theirs}
+
+
+MPIRUN = shutil.which("mpirun")
+MPI_FLAGS = ["--oversubscribe", "--allow-run-as-root", "--mca", "btl", "self,vader,tcp",
+             "--mca", "btl_vader_single_copy_mechanism", "none"]
+SCALING_DP_FIELDS = {"stage", "world", "backend", "batch_per_rank", "global_batch", "T", "params", "alone_ms",
+                     "step_ms", "seq_per_s_1", "seq_per_s", "efficiency", "exposed_allreduce_ms",
+                     "exposed_fraction", "grad_bytes", "buckets", "reducer_allreduce_ms", "reducer_busbw_gbps",
+                     "raw_allreduce_ms", "raw_busbw_gbps"}
+
+
+def scaling_dp(ranks):
+    command = [str(CHIMERA_BIN), "bench", "scaling-dp", *map(str, COMMON), "--batch-sizes", "2", "--lengths", "4",
+               "--queries", "2"]
+    if ranks > 1:
+        command = [MPIRUN, *MPI_FLAGS, "-np", str(ranks), *command]
+    r = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr + r.stdout
+    records = json.loads(r.stdout)  # one report: only rank 0 prints
+    assert [rec["stage"] for rec in records] == ["teacher", "student"]
+    for rec in records:
+        assert SCALING_DP_FIELDS <= set(rec), SCALING_DP_FIELDS - set(rec)
+        assert rec["world"] == ranks and rec["global_batch"] == 2 * ranks
+        # Every trainable parameter's fp32 gradient is all-reduced once per step.
+        assert rec["grad_bytes"] == 4 * rec["params"] and rec["buckets"] >= 1
+        assert rec["alone_ms"] > 0 and rec["step_ms"] > 0
+        assert rec["efficiency"] == pytest.approx(rec["seq_per_s"] / (ranks * rec["seq_per_s_1"]), rel=1e-4)
+        assert rec["exposed_fraction"] == pytest.approx(rec["exposed_allreduce_ms"] / rec["step_ms"], rel=1e-4)
+    return records
+
+
+def test_scaling_dp_one_rank_has_no_bus_traffic():
+    for rec in scaling_dp(1):
+        assert rec["backend"] == "local"
+        assert rec["reducer_busbw_gbps"] == 0 and rec["raw_busbw_gbps"] == 0  # 2 (G - 1) / G = 0
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_scaling_dp_two_ranks_under_mpirun():
+    for rec in scaling_dp(2):
+        assert rec["backend"] == "mpi"
+        assert rec["reducer_busbw_gbps"] > 0 and rec["raw_busbw_gbps"] > 0
+        # bus bandwidth = bytes * 2 (G - 1) / G / time, here G = 2
+        assert rec["raw_busbw_gbps"] == pytest.approx(rec["grad_bytes"] / (rec["raw_allreduce_ms"] * 1e-3) / 1e9,
+                                                      rel=1e-3)
 
 
 def test_reference_refuses_other_cases():

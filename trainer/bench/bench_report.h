@@ -71,5 +71,6 @@ void bench_student_step(const BenchArgs& args, Report& report);
 void bench_teacher_train(const BenchArgs& args, Report& report);
 void bench_student_train(const BenchArgs& args, Report& report);
 void bench_scaling(const BenchArgs& args, Report& report);
+void bench_scaling_dp(const BenchArgs& args, Report& report);  // run under mpirun: one rank per GPU
 
 }  // namespace chimera::bench

@@ -16,11 +16,9 @@
 // with train.recompute_chunk in every record; FLOPs count the model, not the recompute.
 #include <torch/torch.h>
 
-#include "data/batch.h"
-#include "launch/local_communicator.h"
 #include "models/model_stats.h"
 #include "trainer/bench/bench_util.h"
-#include "trainer/distill_stage.h"
+#include "trainer/bench/random_steps.h"
 #include "trainer/model_factory.h"
 
 namespace chimera::bench {
@@ -35,34 +33,14 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
   const auto& o = student->options;
   const int64_t side = o.obs.vit.image_size, q = args.queries, n = args.config.distill.segments;
   const int64_t bptt = args.config.distill.bptt;
-  const auto f = torch::TensorOptions().device(device);
-  launch::LocalCommunicator comm(device.type());
-  trainer::DistillStepContext ctx{student, &args.config, device, args.config.distill.weight, /*reducer=*/nullptr,
-                                  &comm};
   for (int64_t b : or_default(args.batch_sizes, {args.config.train.batch_size})) {
     for (int64_t t : or_default(args.lengths, {200})) {
       const int64_t total = n * t;
-      data::Batch batch;
-      batch.length = total;
-      batch.rgb = torch::randn({b, total, 3, side, side}, f);
-      batch.odometry = torch::randn({b, total, 7}, f);
-      std::vector<int64_t> ends;
-      for (int64_t k = 1; k <= n; ++k) {
-        data::QuerySet qs;
-        qs.step = k * t - 1;
-        qs.images = torch::randn({b, q, 3, side, side}, f);
-        qs.translation = torch::randn({b, q, 3}, f);
-        qs.rotation = torch::randn({b, q, 3, 3}, f);
-        qs.valid = torch::ones({b, q}, torch::kBool);  // on the host, as the loader gives it
-        batch.queries.push_back(qs);
-        ends.push_back(k * t);
-      }
-      // B̃ per segment end, as read from the cache (float32 on the device).
-      const auto targets = ctx.weight > 0 ? torch::randn({n, b, o.memory.slots, o.memory.dim}, f) : torch::Tensor();
+      const auto run_step = random_student_step(student, args.config, device, b, t, q);
       torch::Tensor loss;
       auto step = [&] {
         student->zero_grad(/*set_to_none=*/true);
-        loss = trainer::distill_step(ctx, batch, ends, targets).loss;
+        loss = run_step(/*reducer=*/nullptr);
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
@@ -89,9 +67,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
           .set("loss", loss.item<double>());
       // distill_step interleaves forward and backward (one backward per detached piece): one phase.
       CountedStep counted(*student, args.config, device);
-      ctx.reducer = &counted.reducer();  // the earlier pieces' backward under no_sync, as in distill
-      trainer::distill_step(ctx, batch, ends, targets);
-      ctx.reducer = nullptr;
+      run_step(&counted.reducer());  // the earlier pieces' backward under no_sync, as in distill
       counted.mark("forward_backward");
       counted.finish(record);
     }

@@ -15,10 +15,9 @@
 // drops by the recomputed share).
 #include <torch/torch.h>
 
-#include "models/losses.h"
 #include "models/model_stats.h"
-#include "trainer/autocast.h"
 #include "trainer/bench/bench_util.h"
+#include "trainer/bench/random_steps.h"
 #include "trainer/model_factory.h"
 
 namespace chimera::bench {
@@ -42,22 +41,10 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
   teacher->to(device);
   teacher->train();
   const auto& o = teacher->options;
-  const int64_t side = o.obs.vit.image_size, q = args.queries, patch = o.decoder.goal_encoder.patch_size;
-  const auto f = torch::TensorOptions().device(device);
+  const int64_t side = o.obs.vit.image_size, q = args.queries;
   for (int64_t b : or_default(args.batch_sizes, {args.config.train.batch_size})) {
     for (int64_t t : or_default(args.lengths, {100, 200, 400})) {
-      const auto images = torch::randn({b, t, 3, side, side}, f), odometry = torch::randn({b, t, 7}, f);
-      const auto goals = torch::randn({b, q, 3, side, side}, f), target = torch::randn({b, q, 12}, f);
-      const auto valid = torch::ones({b, q}, f.dtype(torch::kBool));
-      const auto mask = teacher->mim_mask(goals);
-      auto forward = [&] {
-        trainer::AutocastGuard autocast(device, bf16);
-        const auto obs = teacher->encode_frames(images, odometry);
-        const auto memory = teacher->memory(obs);
-        const auto rpe = models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
-        const auto mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
-        return rpe + mim;
-      };
+      const auto forward = random_teacher_loss(teacher, device, bf16, b, t, q);
       auto step = [&] {
         teacher->zero_grad(/*set_to_none=*/true);
         forward().backward();

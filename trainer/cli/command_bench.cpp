@@ -5,6 +5,8 @@
 //   teacher-train  teacher forward+backward: seq/s, tokens/s, MFU at batch 32, T in {100,200,400}
 //   student-train  one distillation step, T=200 per segment, N=distill.segments, 16 queries/segment
 //   scaling        student per-step vs teacher forward, time and peak memory, T = 100..3200
+//   scaling-dp     under mpirun (one rank per GPU): weak-scaling efficiency of a whole training
+//                  step per stage, exposed all-reduce, reducer vs raw all-reduce bus bandwidth
 // --activation-checkpointing none|encoder|full sets train.activation_checkpointing (teacher-train,
 // student-train report it).
 // --reference (student-step, teacher-train, student-train) also runs bench/reference (PyTorch
@@ -17,6 +19,7 @@
 #include <vector>
 
 #include "trainer/bench/bench_cache.h"
+#include "launch/world.h"
 #include "trainer/bench/bench_report.h"
 #include "trainer/cli/command.h"
 
@@ -33,6 +36,7 @@ const std::map<std::string, CaseFn>& cases() {
       {"teacher-train", bench::bench_teacher_train},
       {"student-train", bench::bench_student_train},
       {"scaling", bench::bench_scaling},
+      {"scaling-dp", bench::bench_scaling_dp},
   };
   return table;
 }
@@ -96,6 +100,8 @@ void add_bench_command(CommandSet& commands) {
         }
         bench::Report report;
         cases().at(name)(bench_args, report);
+        // Under mpirun every rank measures (scaling-dp, cache); one report is printed.
+        if (!launch::World::get().is_rank0()) return 0;
         if (json) {
           report.print_json(std::cout);
         } else {

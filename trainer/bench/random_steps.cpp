@@ -1,0 +1,66 @@
+#include "trainer/bench/random_steps.h"
+
+#include <memory>
+
+#include "data/batch.h"
+#include "launch/local_communicator.h"
+#include "models/losses.h"
+#include "trainer/autocast.h"
+#include "trainer/distill_stage.h"
+
+namespace chimera::bench {
+
+std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher, const c10::Device& device, bool bf16,
+                                                   int64_t b, int64_t t, int64_t queries) {
+  const auto& o = teacher->options;
+  const int64_t side = o.obs.vit.image_size, patch = o.decoder.goal_encoder.patch_size;
+  const auto f = torch::TensorOptions().device(device);
+  const auto images = torch::randn({b, t, 3, side, side}, f), odometry = torch::randn({b, t, 7}, f);
+  const auto goals = torch::randn({b, queries, 3, side, side}, f), target = torch::randn({b, queries, 12}, f);
+  const auto valid = torch::ones({b, queries}, f.dtype(torch::kBool));
+  const auto mask = teacher->mim_mask(goals);
+  return [=]() mutable {
+    trainer::AutocastGuard autocast(device, bf16);
+    const auto obs = teacher->encode_frames(images, odometry);
+    const auto memory = teacher->memory(obs);
+    const auto rpe = models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
+    const auto mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
+    return rpe + mim;
+  };
+}
+
+std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::StudentModel student,
+                                                                        const config::Config& config,
+                                                                        const c10::Device& device, int64_t b,
+                                                                        int64_t t, int64_t queries) {
+  const auto& o = student->options;
+  const int64_t side = o.obs.vit.image_size, n = config.distill.segments, total = n * t;
+  const auto f = torch::TensorOptions().device(device);
+  auto batch = std::make_shared<data::Batch>();
+  batch->length = total;
+  batch->rgb = torch::randn({b, total, 3, side, side}, f);
+  batch->odometry = torch::randn({b, total, 7}, f);
+  std::vector<int64_t> ends;
+  for (int64_t k = 1; k <= n; ++k) {
+    data::QuerySet qs;
+    qs.step = k * t - 1;
+    qs.images = torch::randn({b, queries, 3, side, side}, f);
+    qs.translation = torch::randn({b, queries, 3}, f);
+    qs.rotation = torch::randn({b, queries, 3, 3}, f);
+    qs.valid = torch::ones({b, queries}, torch::kBool);  // on the host, as the loader gives it
+    batch->queries.push_back(qs);
+    ends.push_back(k * t);
+  }
+  // B̃ per segment end, as read from the cache (float32 on the device).
+  const auto targets =
+      config.distill.weight > 0 ? torch::randn({n, b, o.memory.slots, o.memory.dim}, f) : torch::Tensor();
+  // The normalisation of the query loss over ranks stays local: every rank has the same count.
+  auto comm = std::make_shared<launch::LocalCommunicator>(device.type());
+  const config::Config* cfg = &config;
+  return [=](trainer::GradReducer* reducer) {
+    trainer::DistillStepContext ctx{student, cfg, device, cfg->distill.weight, reducer, comm.get()};
+    return trainer::distill_step(ctx, *batch, ends, targets).loss;
+  };
+}
+
+}  // namespace chimera::bench

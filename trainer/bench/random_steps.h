@@ -1,0 +1,31 @@
+#pragma once
+// The training step of each stage on random inputs of the configured sizes, already on the
+// device (no loader), shared by the benchmarks that time it (teacher-train, student-train,
+// scaling-dp). Inputs are drawn once when the closure is made; every call reuses them.
+#include <functional>
+
+#include "trainer/config/config.h"
+#include "models/student_model.h"
+#include "models/teacher_model.h"
+
+namespace chimera::trainer {
+class GradReducer;
+}
+
+namespace chimera::bench {
+
+// The teacher's L_RPE + L_MIM at batch b, T = t frames, `queries` query images per sequence,
+// under bf16 autocast when `bf16`: forward only (the caller back-propagates the loss).
+std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher, const c10::Device& device, bool bf16,
+                                                   int64_t b, int64_t t, int64_t queries);
+
+// One distillation step (trainer::distill_step): N = distill.segments segments of t steps,
+// `queries` per segment, random B̃ targets when distill.weight > 0; forward and backward, the
+// earlier pieces' backward under `reducer`'s no_sync when one is given (as `chimera distill`).
+// Returns the step's (detached) loss.
+std::function<torch::Tensor(trainer::GradReducer* reducer)> random_student_step(models::StudentModel student,
+                                                                                const config::Config& config,
+                                                                                const c10::Device& device, int64_t b,
+                                                                                int64_t t, int64_t queries);
+
+}  // namespace chimera::bench
