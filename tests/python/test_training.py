@@ -12,6 +12,7 @@ import shutil
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,6 +160,56 @@ def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
     assert "resumed from" in resumed.stdout
     diff = max_abs_diff(work, full, cut)
     assert diff == 0.0 if ranks == 1 else diff <= 1e-6
+
+
+def parent_pid(pid):
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def rank_pid(launcher_pid, rank):
+    """PID of the process of `rank` below mpirun `launcher_pid` (other tests may run other jobs)."""
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            environ = (proc / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"OMPI_COMM_WORLD_RANK={rank}".encode() not in environ:
+            continue
+        pid = int(proc.name)
+        while pid > 1 and pid != launcher_pid:
+            pid = parent_pid(pid)
+        if pid == launcher_pid:
+            return int(proc.name)
+    return None
+
+
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_a_killed_rank_ends_the_job_naming_it(work):
+    """kill -9 of rank 1 mid-run: the job ends well within distributed.timeout_s, non-zero, and
+    the output names rank 1 (mpirun reports the dead process; the survivor does not hang)."""
+    process = subprocess.Popen(chimera_cmd("train-teacher", "--config", TINY, "train.steps=100000",
+                                           "train.log_every=1", "train.out=runs/killed-rank",
+                                           "distributed.timeout_s=120", ranks=2),
+                               cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        seen = wait_for_line(process, r"step \d+/100000")
+        victim = rank_pid(process.pid, 1)
+        assert victim is not None, "no rank-1 process found under mpirun"
+        os.kill(victim, signal.SIGKILL)
+        start = time.time()
+        rest, _ = process.communicate(timeout=60)
+        elapsed = time.time() - start
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode != 0
+    assert elapsed < 60
+    assert re.search(r"process rank 1 .*exited on signal 9", "".join(seen) + rest), rest[-2000:]
 
 
 def test_max_minutes_checkpoints_and_exits_with_the_requeue_code(work):
