@@ -55,6 +55,9 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   size_t next_end = 0;
   int64_t piece_start = 0;
   const auto points = detach_points(ends, config.distill.bptt);
+  std::vector<torch::Tensor> valid;
+  for (const auto& q : batch.queries) valid.push_back(q.valid);
+  const auto rpe_scales = global_mean_scales(valid, *ctx.comm);  // before the rollout: no collective inside it
   for (size_t p = 0; p < points.size(); ++p) {
     const int64_t piece_end = points[p];
     AutocastGuard autocast(device, config.train.bf16);
@@ -70,7 +73,7 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
         const data::QuerySet& q = batch.queries[next_end];
         const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
         const auto pose = student->decode(memory, q.images.to(device, true)).to(torch::kFloat32);
-        const auto rpe = global_mean_scale(q.valid, *ctx.comm) * models::rpe_loss(pose, target, q.valid.to(device, true));
+        const auto rpe = rpe_scales[next_end] * models::rpe_loss(pose, target, q.valid.to(device, true));
         auto loss = rpe;
         rpe_sum = rpe_sum + rpe.detach();
         if (distill) {

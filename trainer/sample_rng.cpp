@@ -8,6 +8,7 @@
 
 #include "data/rng.h"
 #include "launch/communicator.h"
+#include "launch/world.h"
 
 namespace chimera::trainer {
 
@@ -26,15 +27,27 @@ torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_
   return torch::stack(masks);
 }
 
-double global_mean_scale(const torch::Tensor& valid, launch::Communicator& comm) {
-  const double local = valid.sum().item<double>();
-  auto total = torch::tensor({local}, torch::kFloat64);
-  if (comm.size() > 1) {
-    total = total.to(comm.device_type() == torch::kCUDA ? valid.device() : torch::Device(torch::kCPU));
+std::vector<double> global_mean_scales(const std::vector<torch::Tensor>& valid, launch::Communicator& comm) {
+  std::vector<double> local;
+  for (const auto& v : valid) local.push_back(v.sum().item<double>());  // host tensors: no device sync
+  auto total = torch::tensor(local, torch::kFloat64);
+  if (comm.size() > 1 && !local.empty()) {
+    // One all-reduce for every query set of the step (not one per segment).
+    // NCCL takes device tensors only (the masks come from the loader on the host).
+    if (comm.device_type() == torch::kCUDA) total = total.to(launch::World::get().device());
     comm.all_reduce(total, launch::ReduceOp::kSum, "valid-queries");
+    total = total.cpu();
   }
-  const double global = total.cpu().item<double>();
-  return global > 0 ? local * comm.size() / global : 0.0;
+  std::vector<double> scales;
+  for (size_t i = 0; i < local.size(); ++i) {
+    const double global = total[static_cast<int64_t>(i)].item<double>();
+    scales.push_back(global > 0 ? local[i] * comm.size() / global : 0.0);
+  }
+  return scales;
+}
+
+double global_mean_scale(const torch::Tensor& valid, launch::Communicator& comm) {
+  return global_mean_scales({valid}, comm).front();
 }
 
 }  // namespace chimera::trainer

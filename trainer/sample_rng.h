@@ -23,5 +23,7 @@ torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_
 // of the global mean over every rank's valid queries (the reducer then averages
 // over ranks): local_valid * world / global_valid. One all-reduce of a count.
 double global_mean_scale(const torch::Tensor& valid, launch::Communicator& comm);
+// The same for several query sets (a distillation step's segments) with one all-reduce.
+std::vector<double> global_mean_scales(const std::vector<torch::Tensor>& valid, launch::Communicator& comm);
 
 }  // namespace chimera::trainer
