@@ -24,12 +24,11 @@ def accuracies(translation_error, rotation_error):
     return [100.0 * np.mean((translation_error < m) & (rotation_error < d)) for m, d in THRESHOLDS]
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("predictions")
-    parser.add_argument("--markdown", action="store_true", help="a markdown table instead of text")
-    args = parser.parse_args()
-    with h5py.File(args.predictions, "r") as f:
+def baseline_rows(predictions):
+    """Per model and sequence length: a dict with name, seq_len, queries, model / identity /
+    best_constant accuracies (3 thresholds each), spread (of the predicted translations, m) and
+    true_spread."""
+    with h5py.File(predictions, "r") as f:
         names = [n.decode() if isinstance(n, bytes) else n for n in f["model_names"][()]]
         cols = {k: f[k][()] for k in ["model", "seq_len", "memory_step", "pred_translation", "true_translation",
                                      "true_rotation", "translation_error_m", "rotation_error_deg"]}
@@ -41,23 +40,36 @@ def main():
                 continue
             true_t = cols["true_translation"][sel]
             true_r_err = identity_rotation_error_deg(cols["true_rotation"][sel].reshape(-1, 3, 3))
-            spread = float(np.linalg.norm(cols["pred_translation"][sel].std(axis=0)))
-            rows.append((name, seq_len, int(sel.sum()),
-                         accuracies(cols["translation_error_m"][sel], cols["rotation_error_deg"][sel]), spread,
-                         float(np.linalg.norm(true_t.std(axis=0))),
-                         accuracies(np.linalg.norm(true_t, axis=1), true_r_err),
-                         accuracies(np.linalg.norm(true_t - np.median(true_t, axis=0), axis=1), true_r_err)))
+            rows.append({
+                "name": name, "seq_len": seq_len, "queries": int(sel.sum()),
+                "model": accuracies(cols["translation_error_m"][sel], cols["rotation_error_deg"][sel]),
+                "spread": float(np.linalg.norm(cols["pred_translation"][sel].std(axis=0))),
+                "true_spread": float(np.linalg.norm(true_t.std(axis=0))),
+                "identity": accuracies(np.linalg.norm(true_t, axis=1), true_r_err),
+                "best_constant": accuracies(np.linalg.norm(true_t - np.median(true_t, axis=0), axis=1), true_r_err),
+            })
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("predictions")
+    parser.add_argument("--markdown", action="store_true", help="a markdown table instead of text")
+    args = parser.parse_args()
+    rows = baseline_rows(args.predictions)
     fmt = lambda a: " / ".join(f"{x:.1f}" for x in a)
     if args.markdown:
         print("| Model | T | queries | model (1m/10°, 1m/90°, 2m/90°) | identity pose | best constant | "
               "spread of predicted t (m) | spread of true t (m) |")
         print("|:--|--:|--:|:-:|:-:|:-:|--:|--:|")
-        for name, t, n, acc, spread, true_spread, zero, const in rows:
-            print(f"| {name} | {t} | {n} | {fmt(acc)} | {fmt(zero)} | {fmt(const)} | {spread:.2f} | {true_spread:.2f} |")
+        for r in rows:
+            print(f"| {r['name']} | {r['seq_len']} | {r['queries']} | {fmt(r['model'])} | {fmt(r['identity'])} | "
+                  f"{fmt(r['best_constant'])} | {r['spread']:.2f} | {r['true_spread']:.2f} |")
     else:
-        for name, t, n, acc, spread, true_spread, zero, const in rows:
-            print(f"{name:24s} T={t:4d} n={n:6d} model {fmt(acc):18s} identity {fmt(zero):18s} "
-                  f"best-constant {fmt(const):18s} spread pred {spread:.2f} m true {true_spread:.2f} m")
+        for r in rows:
+            print(f"{r['name']:24s} T={r['seq_len']:4d} n={r['queries']:6d} model {fmt(r['model']):18s} "
+                  f"identity {fmt(r['identity']):18s} best-constant {fmt(r['best_constant']):18s} "
+                  f"spread pred {r['spread']:.2f} m true {r['true_spread']:.2f} m")
 
 
 if __name__ == "__main__":
