@@ -81,15 +81,20 @@ void expect_close(const Pair& pair, double tol) {
   }
 }
 
+// Steps [from, to) of both optimizers on the same gradients.
+void step_both(Pair& pair, torch::optim::Optimizer& a, torch::optim::Optimizer& b, int from, int to) {
+  for (int step = from; step < to; ++step) {
+    set_grads(pair, step);
+    a.step();
+    b.step();
+  }
+}
+
 TEST(FusedAdamW, MatchesTorchAdamWOverStepsAndGroups) {
   Pair pair = twin_parameters();
   auto ours = make<FusedAdamW>(pair.ours);
   auto theirs = make<torch::optim::AdamW>(pair.theirs);
-  for (int step = 0; step < 6; ++step) {
-    set_grads(pair, step);
-    ours->step();
-    theirs->step();
-  }
+  step_both(pair, *ours, *theirs, 0, 6);
   expect_close(pair, 1e-6);
   const auto steps_of = [](torch::optim::Optimizer& o, const torch::Tensor& p) {
     return static_cast<torch::optim::AdamWParamState&>(*o.state().at(p.unsafeGetTensorImpl())).step();
@@ -103,11 +108,7 @@ TEST(FusedAdamW, CheckpointStateMovesBothWaysWithTorchAdamW) {
   Pair pair = twin_parameters();
   auto ours = make<FusedAdamW>(pair.ours);
   auto theirs = make<torch::optim::AdamW>(pair.theirs);
-  for (int step = 0; step < 3; ++step) {
-    set_grads(pair, step);
-    ours->step();
-    theirs->step();
-  }
+  step_both(pair, *ours, *theirs, 0, 3);
   // Swap the optimizer states through the archive format checkpoints use.
   auto round_trip = [](const torch::optim::Optimizer& from, torch::optim::Optimizer& to) {
     torch::serialize::OutputArchive out;
@@ -123,11 +124,7 @@ TEST(FusedAdamW, CheckpointStateMovesBothWaysWithTorchAdamW) {
   auto theirs2 = make<torch::optim::AdamW>(pair.ours);  // continues the fused run
   round_trip(*theirs, *ours2);
   round_trip(*ours, *theirs2);
-  for (int step = 3; step < 6; ++step) {
-    set_grads(pair, step);
-    theirs2->step();
-    ours2->step();
-  }
+  step_both(pair, *ours2, *theirs2, 3, 6);  // ours2 continues pair.theirs, theirs2 pair.ours
   expect_close(pair, 1e-6);
 }
 
