@@ -6,6 +6,7 @@ must have exactly our parameter counts: at paper sizes (counted on the meta devi
 allocated) and at the tiny config against `chimera info`.
 """
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -162,6 +163,18 @@ def test_scaling_dp_two_ranks_under_mpirun():
         # bus bandwidth = bytes * 2 (G - 1) / G / time, here G = 2
         assert rec["raw_busbw_gbps"] == pytest.approx(rec["grad_bytes"] / (rec["raw_allreduce_ms"] * 1e-3) / 1e9,
                                                       rel=1e-3)
+
+
+def test_a_case_failing_part_way_prints_what_it_measured_and_the_error(tmp_path):
+    """The reference runs after our measurement: with a missing interpreter the case fails there,
+    and our records still come out before the one-line error and the non-zero exit."""
+    env = dict(os.environ, CHIMERA_PYTHON=str(tmp_path / "no-such-python"))
+    r = run_chimera("bench", "teacher-train", *COMMON, "--batch-sizes", "2", "--lengths", "4", "--queries", "2",
+                    "--reference", env=env, timeout=300)
+    assert r.returncode != 0
+    assert "no-such-python" in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+    (record,) = json.loads(r.stdout)
+    assert record["case"] == "teacher-train" and record["median_ms"] > 0
 
 
 def test_reference_refuses_other_cases():

@@ -165,6 +165,14 @@ void bench_cache(const BenchArgs& args, Report& report) {
   student->train();
   const data::Batch batch = synthetic_batch(B, T, draw.ends, S, Q);
   const auto tmp = fs::temp_directory_path() / ("chimera-bench-cache-" + std::to_string(::getpid()));
+  // Removed however this part ends (an out-of-memory error included).
+  struct RemoveOnExit {
+    fs::path dir;
+    ~RemoveOnExit() {
+      std::error_code ec;
+      checkpoints::durable::remove_tree(dir, ec);
+    }
+  } remove_tmp{tmp};
   write_random_cache(tmp, B, draw.ends, config.model.teacher.tokens, config.model.teacher.dim, dtype,
                      config.cache.compression, plan);
   trainer::LiveTeacherTargets live(teacher_model, device, config.train.bf16);
@@ -207,8 +215,6 @@ void bench_cache(const BenchArgs& args, Report& report) {
       }
     }
   }
-  std::error_code ec;
-  checkpoints::durable::remove_tree(tmp, ec);
 }
 
 }  // namespace chimera::bench

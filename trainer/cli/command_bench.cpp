@@ -11,6 +11,7 @@
 // student-train report it).
 // --reference (student-step, teacher-train, student-train) also runs bench/reference (PyTorch
 // eager) on the same sizes and adds our/their ratios.
+#include <exception>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -99,14 +100,24 @@ void add_bench_command(CommandSet& commands) {
           throw std::invalid_argument("bench --reference: only for student-step, teacher-train and student-train");
         }
         bench::Report report;
-        cases().at(name)(bench_args, report);
-        // Under mpirun every rank measures (scaling-dp, cache); one report is printed.
-        if (!launch::World::get().is_rank0()) return 0;
-        if (json) {
-          report.print_json(std::cout);
-        } else {
-          report.print_table(std::cout);
+        // A case that fails part-way (out of memory at the largest size, say) still prints what
+        // it measured before the error ends the command.
+        std::exception_ptr failure;
+        try {
+          cases().at(name)(bench_args, report);
+        } catch (...) {
+          failure = std::current_exception();
         }
+        // Under mpirun every rank measures (scaling-dp, cache); one report is printed.
+        if (launch::World::get().is_rank0() && (!failure || !report.records().empty())) {
+          if (json) {
+            report.print_json(std::cout);
+          } else {
+            report.print_table(std::cout);
+          }
+          std::cout.flush();
+        }
+        if (failure) std::rethrow_exception(failure);
         return 0;
       },
       [](CLI::App* sub) {
