@@ -184,7 +184,7 @@ def fig_matrix(plt, np, results, idx, out):
 def fig_stability(plt, results, out):
     fig = new_figure(plt, LINE_SIZE)
     ax = fig.add_subplot(1, 1, 1)
-    plotted = 0
+    plotted, values = 0, []
     for m, st in zip(results["models"], styles(results["models"])):
         s = m["stability"]
         if not s["steps"]:
@@ -197,13 +197,20 @@ def fig_stability(plt, results, out):
         else:
             st.pop("marker", None)  # one point per step: lines only
         ax.plot(s["steps"], s["normalized_update_norm"], label=f"{label(m)} ({what})", **st)
+        values += [v for v in s["normalized_update_norm"] if v is not None]
         plotted += 1
     ax.set_title(r"Memory stability: normalized memory update norm $\mathcal{N}_t$")
     ax.set_xlabel("time step $t$")
     ax.set_ylabel(r"$\mathcal{N}_t = \Vert M_t - M_{t-1} \Vert_1 \,/\, \eta$")
     ax.grid(alpha=0.3)
     if plotted:
-        ax.set_ylim(bottom=0)
+        # N_t falls by orders of magnitude after the first steps (and a teacher's and a student's
+        # differ as much): a log axis shows the whole curve once the range exceeds 100x.
+        positive = [v for v in values if v > 0]
+        if positive and len(positive) == len(values) and max(positive) > 100 * min(positive):
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(bottom=0)
         ax.legend(loc="best")
     else:
         no_data(ax, "N_t")
