@@ -212,6 +212,30 @@ def test_a_killed_rank_ends_the_job_naming_it(work):
     assert re.search(r"process rank 1 .*exited on signal 9", "".join(seen) + rest), rest[-2000:]
 
 
+def per_tensor_diffs(work, a, b):
+    """{tensor name: max |a - b|} from `chimera checkpoint diff --per-tensor`."""
+    result = run_chimera("checkpoint", "diff", a, b, "--per-tensor", cwd=work)
+    assert result.returncode == 0, result.stderr
+    return {line.split()[0]: float(line.split()[-1]) for line in result.stdout.splitlines() if line.strip()}
+
+
+def test_frozen_encoders_stay_at_their_initial_weights_while_the_rest_trains(work):
+    """model.encoder.freeze: every ViT (observation and goal encoders) keeps its weights through
+    training (AdamW and the reducer skip them), every other tensor moves. Weights start from
+    train.seed, so runs of 2 and 4 steps share the frozen tensors exactly."""
+    for freeze in ("true", "false"):
+        for steps in (2, 4):
+            train(work, "train-teacher", f"model.encoder.freeze={freeze}", f"train.steps={steps}",
+                  f"train.out=runs/freeze-{freeze}-{steps}")
+    frozen = per_tensor_diffs(work, "runs/freeze-true-2", "runs/freeze-true-4")
+    vit = {name for name in frozen if ".vit." in name or ".goal_encoder." in name}
+    assert vit and len(vit) < len(frozen)
+    assert all(frozen[name] == 0.0 for name in vit), {n: frozen[n] for n in vit if frozen[n] != 0.0}
+    assert all(frozen[name] > 0.0 for name in frozen if name not in vit)
+    trained = per_tensor_diffs(work, "runs/freeze-false-2", "runs/freeze-false-4")
+    assert sum(trained[name] > 0.0 for name in vit) > len(vit) // 2  # unfrozen, the encoders train too
+
+
 def test_max_minutes_checkpoints_and_exits_with_the_requeue_code(work):
     result = subprocess.run(chimera_cmd("train-teacher", "--config", TINY, "train.steps=50", "train.max_minutes=1e-6",
                                         "train.out=runs/max-minutes"), cwd=work, capture_output=True, text=True,
