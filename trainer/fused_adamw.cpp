@@ -14,7 +14,7 @@ namespace {
 struct FusedBatch {
   std::vector<torch::Tensor> params, grads, exp_avgs, exp_avg_sqs;
 };
-using BatchKey = std::tuple<std::string, c10::ScalarType, int64_t>;  // device, dtype, step after this update
+using BatchKey = std::tuple<c10::DeviceType, c10::DeviceIndex, c10::ScalarType, int64_t>;  // device, dtype, step after
 
 }  // namespace
 
@@ -41,7 +41,7 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
       }
       auto& s = static_cast<torch::optim::AdamWParamState&>(*slot);
       s.step(s.step() + 1);
-      auto& batch = batches[{p.device().str(), p.scalar_type(), s.step()}];
+      auto& batch = batches[{p.device().type(), p.device().index(), p.scalar_type(), s.step()}];
       batch.params.push_back(p);
       batch.grads.push_back(p.grad());
       batch.exp_avgs.push_back(s.exp_avg());
@@ -49,7 +49,7 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
     }
     const auto [beta1, beta2] = options.betas();
     for (auto& [key, batch] : batches) {
-      const auto step = torch::full({}, static_cast<double>(std::get<2>(key)),
+      const auto step = torch::full({}, static_cast<double>(std::get<3>(key)),
                                     batch.params.front().options().dtype(torch::kFloat32));
       const std::vector<torch::Tensor> steps(batch.params.size(), step);
       at::_fused_adamw_(batch.params, batch.grads, batch.exp_avgs, batch.exp_avg_sqs, /*max_exp_avg_sqs=*/{}, steps,

@@ -95,6 +95,13 @@ struct GradReducer::State {
     return grad.defined() && grad.data_ptr() == aliases[i].data_ptr() && grad.is_contiguous();
   }
 
+  // Makes every .grad() its bucket alias (no copy: the buckets hold the values by then).
+  void bind_all() {
+    for (size_t i = 0; i < params.size(); ++i) {
+      if (!bound(i)) params[i].mutable_grad() = aliases[i];
+    }
+  }
+
   // Brings parameter i's gradient into its bucket (unscaled: the bucket is scaled as a whole
   // at launch); launches buckets that are now complete.
   void mark_ready(size_t i, bool from_hook) {
@@ -377,9 +384,7 @@ void GradReducer::finalize() {
   const auto waited = std::chrono::steady_clock::now();
   // .grad() becomes a view of the reduced bucket (DDP's gradient_as_bucket_view): no copy back,
   // and clip_grad_norm / zero_grad work on the few buckets instead of every parameter.
-  for (size_t i = 0; i < s.params.size(); ++i) {
-    if (!s.bound(i)) s.params[i].mutable_grad() = s.aliases[i];
-  }
+  s.bind_all();
   s.stats.buckets_launched_in_backward = s.launched_in_backward;
   s.stats.unused_parameters = unused;
   if (cuda) {
@@ -402,9 +407,7 @@ void GradReducer::zero_grad() {
   torch::NoGradGuard no_grad;
   std::lock_guard<std::mutex> lock(s.mutex);
   for (auto& flat : s.flats) flat.zero_();
-  for (size_t i = 0; i < s.params.size(); ++i) {
-    if (!s.bound(i)) s.params[i].mutable_grad() = s.aliases[i];
-  }
+  s.bind_all();
 }
 
 double GradReducer::clip_grad_norm(double max_norm) {

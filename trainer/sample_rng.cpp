@@ -38,11 +38,10 @@ std::vector<double> global_mean_scales(const std::vector<torch::Tensor>& valid, 
     comm.all_reduce(total, launch::ReduceOp::kSum, "valid-queries");
     total = total.cpu();
   }
+  total = total.contiguous();
+  const double* global = total.data_ptr<double>();
   std::vector<double> scales;
-  for (size_t i = 0; i < local.size(); ++i) {
-    const double global = total[static_cast<int64_t>(i)].item<double>();
-    scales.push_back(global > 0 ? local[i] * comm.size() / global : 0.0);
-  }
+  for (size_t i = 0; i < local.size(); ++i) scales.push_back(global[i] > 0 ? local[i] * comm.size() / global[i] : 0.0);
   return scales;
 }
 

@@ -202,13 +202,13 @@ def test_a_killed_rank_ends_the_job_naming_it(work):
         assert victim is not None, "no rank-1 process found under mpirun"
         os.kill(victim, signal.SIGKILL)
         start = time.time()
-        rest, _ = process.communicate(timeout=60)
+        rest, _ = process.communicate(timeout=120)
         elapsed = time.time() - start
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode != 0
-    assert elapsed < 60
+    assert elapsed < 30  # well within distributed.timeout_s = 120: nobody waited for the dead rank
     assert re.search(r"process rank 1 .*exited on signal 9", "".join(seen) + rest), rest[-2000:]
 
 

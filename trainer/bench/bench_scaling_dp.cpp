@@ -23,7 +23,6 @@
 #include "models/model_stats.h"
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
-#include "trainer/grad_buckets.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/optimizer.h"
@@ -43,7 +42,8 @@ double max_over_ranks(launch::Communicator& comm, double value, const c10::Devic
 
 struct Timed {
   double median_ms = 0;
-  double exposed_ms = 0;  // median exposed all-reduce per step
+  double exposed_ms = 0;                   // median exposed all-reduce per step
+  std::vector<trainer::GradBucket> buckets;  // the reducer's layout
 };
 
 // Runs `step` (warm-up, then timed repeats) with a fresh reducer on `comm` and AdamW, as
@@ -67,6 +67,7 @@ Timed time_steps(const BenchArgs& args, const c10::Device& device, torch::nn::Mo
   });
   Timed out;
   out.median_ms = median(samples);
+  out.buckets = reducer.buckets();
   // On CUDA an exposed time is known one step late (see GradReducerStats); drop warm-up ones.
   exposed.erase(exposed.begin(), exposed.begin() + std::min<size_t>(exposed.size(), args.warmup));
   out.exposed_ms = exposed.empty() ? 0.0 : median(exposed);
@@ -126,22 +127,14 @@ void measure_stage(const BenchArgs& args, const c10::Device& device, const std::
   const double step_ms = max_over_ranks(*comm, together.median_ms, device);
   const double exposed_ms = max_over_ranks(*comm, together.exposed_ms, device);
 
-  // The reducer's bucket layout, and one flat tensor of the same bytes.
-  std::vector<torch::Tensor> trainable;
-  for (const auto& p : model->parameters()) {
-    if (p.requires_grad()) trainable.push_back(p);
-  }
-  const auto reducer_options = trainer::GradReducerOptions::from_config(args.config.distributed);
-  const auto layout = trainer::assign_grad_buckets(trainable, static_cast<int64_t>(reducer_options.first_bucket_mb * 1024 * 1024),
-                                                   static_cast<int64_t>(reducer_options.bucket_mb * 1024 * 1024));
+  // Buckets of the reducer's layout, and one flat tensor of the same bytes.
   std::vector<torch::Tensor> buckets, flat;
-  int64_t bytes = 0, numel = 0;
-  for (const auto& bucket : layout) {
+  int64_t bytes = 0;
+  for (const auto& bucket : together.buckets) {
     buckets.push_back(torch::ones({bucket.numel}, torch::TensorOptions().dtype(bucket.dtype).device(device)));
     bytes += bucket.numel * static_cast<int64_t>(c10::elementSize(bucket.dtype));
-    numel += bucket.numel;
   }
-  flat.push_back(torch::ones({numel}, torch::TensorOptions().dtype(torch::kFloat32).device(device)));
+  flat.push_back(torch::ones({bytes / static_cast<int64_t>(sizeof(float))}, torch::TensorOptions().device(device)));
   const double bucket_ms = max_over_ranks(*comm, time_all_reduces(args, device, *comm, buckets), device);
   const double flat_ms = max_over_ranks(*comm, time_all_reduces(args, device, *comm, flat), device);
   const double bus_factor = g > 1 ? 2.0 * (g - 1) / g : 0.0;
@@ -149,28 +142,27 @@ void measure_stage(const BenchArgs& args, const c10::Device& device, const std::
 
   const double seq_1 = alone.median_ms > 0 ? 1e3 * static_cast<double>(b) / alone.median_ms : 0.0;
   const double seq_g = step_ms > 0 ? 1e3 * static_cast<double>(b * g) / step_ms : 0.0;
-  auto& record = add_record(report, "scaling-dp", args, device)
-                     .set("stage", stage)
-                     .set("world", int64_t{g})
-                     .set("backend", comm->backend())
-                     .set("batch_per_rank", b)
-                     .set("global_batch", b * g)
-                     .set("T", t)
-                     .set("params", models::count_parameters(*model))
-                     .set("alone_ms", alone.median_ms)
-                     .set("step_ms", step_ms)
-                     .set("seq_per_s_1", seq_1)
-                     .set("seq_per_s", seq_g)
-                     .set("efficiency", seq_1 > 0 ? seq_g / (g * seq_1) : 0.0)
-                     .set("exposed_allreduce_ms", exposed_ms)
-                     .set("exposed_fraction", step_ms > 0 ? exposed_ms / step_ms : 0.0)
-                     .set("grad_bytes", bytes)
-                     .set("buckets", static_cast<int64_t>(buckets.size()))
-                     .set("reducer_allreduce_ms", bucket_ms)
-                     .set("reducer_busbw_gbps", busbw(bucket_ms))
-                     .set("raw_allreduce_ms", flat_ms)
-                     .set("raw_busbw_gbps", busbw(flat_ms));
-  (void)record;
+  add_record(report, "scaling-dp", args, device)
+      .set("stage", stage)
+      .set("world", int64_t{g})
+      .set("backend", comm->backend())
+      .set("batch_per_rank", b)
+      .set("global_batch", b * g)
+      .set("T", t)
+      .set("params", models::count_parameters(*model))
+      .set("alone_ms", alone.median_ms)
+      .set("step_ms", step_ms)
+      .set("seq_per_s_1", seq_1)
+      .set("seq_per_s", seq_g)
+      .set("efficiency", seq_1 > 0 ? seq_g / (g * seq_1) : 0.0)
+      .set("exposed_allreduce_ms", exposed_ms)
+      .set("exposed_fraction", step_ms > 0 ? exposed_ms / step_ms : 0.0)
+      .set("grad_bytes", bytes)
+      .set("buckets", static_cast<int64_t>(buckets.size()))
+      .set("reducer_allreduce_ms", bucket_ms)
+      .set("reducer_busbw_gbps", busbw(bucket_ms))
+      .set("raw_allreduce_ms", flat_ms)
+      .set("raw_busbw_gbps", busbw(flat_ms));
 }
 
 }  // namespace

@@ -56,7 +56,7 @@ std::unique_ptr<at::ObserverContext> on_start(const at::RecordFunction& fn) {
     ++t_backward_depth;
   } else {
     const char* name = fn.name();
-    // Inside an op whose CPU kernel reads scalars with item() (see is_sync_op), nothing syncs.
+    // Inside an op whose CPU kernel reads scalars with item() (reads_scalars_on_cpu), nothing syncs.
     const bool host_read = !t_stack.empty() && t_stack.back().host_read;
     const bool sync = !host_read && is_sync_op(name);
     frame.sync = enclosing_sync || sync;
@@ -96,7 +96,6 @@ void on_end(const at::RecordFunction& /*fn*/, at::ObserverContext* /*context*/) 
 
 at::CallbackHandle g_handle = 0;
 
-
 }  // namespace
 
 bool is_sync_op(const std::string& name) {
@@ -121,18 +120,6 @@ OpCounts OpCounts::operator-(const OpCounts& earlier) const {
     for (auto it = map->begin(); it != map->end();) it = it->second == 0 ? map->erase(it) : std::next(it);
   }
   return d;
-}
-
-OpCounts& OpCounts::operator+=(const OpCounts& other) {
-  ops += other.ops;
-  top_level += other.top_level;
-  leaf += other.leaf;
-  in_backward += other.in_backward;
-  backward_nodes += other.backward_nodes;
-  syncs += other.syncs;
-  for (const auto& [name, n] : other.sync_ops) sync_ops[name] += n;
-  for (const auto& [name, n] : other.top_names) top_names[name] += n;
-  return *this;
 }
 
 namespace {

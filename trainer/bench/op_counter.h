@@ -34,7 +34,6 @@ struct OpCounts {
   std::map<std::string, int64_t> top_names;  // top_level by op name
 
   OpCounts operator-(const OpCounts& earlier) const;
-  OpCounts& operator+=(const OpCounts& other);
   // "aten::item x2, aten::nonzero x1" (empty when none).
   std::string sync_summary() const;
   // The n most frequent top-level ops, "aten::linear x120, aten::add x80, ...".

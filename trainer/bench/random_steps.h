@@ -22,7 +22,7 @@ std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher,
 // One distillation step (trainer::distill_step): N = distill.segments segments of t steps,
 // `queries` per segment, random B̃ targets when distill.weight > 0; forward and backward, the
 // earlier pieces' backward under `reducer`'s no_sync when one is given (as `chimera distill`).
-// Returns the step's (detached) loss.
+// Returns the step's (detached) loss. The closure keeps a pointer to `config`: it must outlive it.
 std::function<torch::Tensor(trainer::GradReducer* reducer)> random_student_step(models::StudentModel student,
                                                                                 const config::Config& config,
                                                                                 const c10::Device& device, int64_t b,
