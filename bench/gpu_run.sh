@@ -44,6 +44,8 @@ for step in "${steps[@]}"; do
     bench:*)
       read -ra words <<<"${step#bench:}"
       name=${words[0]}
+      k=2; base=$name
+      while [ -e "$out/bench-$name.json" ]; do name=$base-$k; k=$((k + 1)); done  # a case run twice keeps both
       timeout "${BENCH_TIMEOUT_S:-240}" "${CHIMERA_BIN:-$build_dir/chimera}" bench "${words[@]}" --json \
         >"$out/bench-$name.json" 2>"$out/bench-$name.log"
       rc=$?

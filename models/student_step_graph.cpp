@@ -1,11 +1,10 @@
 #include "models/student_step_graph.h"
 
-#include <ATen/autocast_mode.h>
-
 #include <optional>
 
 #include "models/inference_copy.h"
 #include "models/kinaema.h"
+#include "models/step_autocast.h"
 
 #ifdef CHIMERA_HAS_CUDA
 #include <ATen/cuda/CUDAContext.h>
@@ -14,36 +13,6 @@
 #endif
 
 namespace chimera::models {
-namespace {
-
-// bf16 autocast on CUDA for a scope (the models library cannot use trainer/autocast.h); the
-// autocast weight cache is off, so a captured graph never refers to cached casts.
-class StepAutocast {
- public:
-  StepAutocast(bool on, bool cache) : on_(on) {
-    if (!on_) return;
-    prev_enabled_ = at::autocast::is_autocast_enabled(c10::DeviceType::CUDA);
-    prev_dtype_ = at::autocast::get_autocast_dtype(c10::DeviceType::CUDA);
-    prev_cache_ = at::autocast::is_autocast_cache_enabled();
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, true);
-    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, at::kBFloat16);
-    at::autocast::set_autocast_cache_enabled(cache);
-  }
-  ~StepAutocast() {
-    if (!on_) return;
-    at::autocast::set_autocast_enabled(c10::DeviceType::CUDA, prev_enabled_);
-    at::autocast::set_autocast_dtype(c10::DeviceType::CUDA, prev_dtype_);
-    at::autocast::set_autocast_cache_enabled(prev_cache_);
-    at::autocast::clear_cache();
-  }
-
- private:
-  bool on_;
-  bool prev_enabled_ = false, prev_cache_ = true;
-  at::ScalarType prev_dtype_ = at::kBFloat16;
-};
-
-}  // namespace
 
 struct StudentStepGraph::State {
   StudentModel source{nullptr};          // the caller's model

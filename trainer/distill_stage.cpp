@@ -6,6 +6,7 @@
 
 #include "launch/world.h"
 #include "models/losses.h"
+#include "models/student_update_graph.h"
 #include "trainer/autocast.h"
 #include "trainer/cache/cached_teacher_targets.h"
 #include "trainer/grad_reducer.h"
@@ -30,6 +31,14 @@ std::vector<int64_t> detach_points(const std::vector<int64_t>& ends, int64_t bpt
 }
 
 }  // namespace
+
+std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Config& config,
+                                                               const models::StudentModel& student,
+                                                               const torch::Device& device) {
+  const std::string& mode = config.train.graph_rollout;
+  if (mode == "off" || (mode == "auto" && !device.is_cuda())) return nullptr;
+  return std::make_shared<models::TrainingRollout>(student, device, config.train.bf16);
+}
 
 std::vector<int64_t> segment_ends(const data::Batch& batch) {
   std::vector<int64_t> ends;
@@ -66,9 +75,10 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
     const auto obs = student->prepare_observations(student->encode_frames(
         images.narrow(1, piece_start, piece_end - piece_start), odometry.narrow(1, piece_start, piece_end - piece_start)));
     for (int64_t t = piece_start; t < piece_end; ++t) {
-      // With train.activation_checkpointing=full each update is one recompute node: the piece
-      // keeps only M_t per step for its backward (models/student_model.cpp).
-      memory = student->update_prepared(memory, obs.select(1, t - piece_start));
+      // One recompute node per update (graphed, or train.activation_checkpointing=full): the piece
+      // keeps only M_t per step for its backward (models/student_update_graph.h, student_model.cpp).
+      const auto prepared = obs.select(1, t - piece_start);
+      memory = ctx.rollout ? ctx.rollout->update(memory, prepared) : student->update_prepared(memory, prepared);
       if (next_end < ends.size() && t + 1 == ends[next_end]) {
         const data::QuerySet& q = batch.queries[next_end];
         const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
@@ -151,7 +161,8 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   // One batch of look-ahead, so the cache reads the next batch's targets while
   // this step runs. `ahead_state` is where that batch sits in the sampler: it is
   // what a checkpoint stores (the next batch to train on), exactly as without look-ahead.
-  DistillStepContext ctx{student, &config, device, weight, &session.reducer(), &session.communicator()};
+  DistillStepContext ctx{student, &config, device, weight, &session.reducer(), &session.communicator(),
+                         make_training_rollout(config, student, device)};
   std::optional<data::Batch> ahead;
   data::SamplerState ahead_state = loader.state();
   double ahead_wait = 0;

@@ -8,6 +8,7 @@
 // (no teacher at all). The targets B̃ come from the teacher-target cache
 // (distill.teacher=cache, read ahead by a background thread one batch early)
 // or from a frozen teacher run live (distill.teacher=live).
+#include <memory>
 #include <vector>
 
 #include "data/batch.h"
@@ -16,6 +17,10 @@
 #include "trainer/config/config.h"
 #include "trainer/teacher_stage.h"
 #include "trainer/training_session.h"
+
+namespace chimera::models {
+class TrainingRollout;
+}
 
 namespace chimera::trainer {
 
@@ -31,7 +36,15 @@ struct DistillStepContext {
   double weight = 0;                     // λ
   GradReducer* reducer = nullptr;        // null: no all-reduce to hold back between pieces
   launch::Communicator* comm = nullptr;  // for the global query normalization
+  // The recurrent updates as graphed nodes (train.graph_rollout; make_training_rollout), or null:
+  // the model's own update.
+  std::shared_ptr<models::TrainingRollout> rollout;
 };
+
+// train.graph_rollout for `device`: auto = CUDA only, on = also CPU (eager), off = none (null).
+std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Config& config,
+                                                               const models::StudentModel& student,
+                                                               const torch::Device& device);
 // ends: the segment ends e_n; targets: (N, B, S, E) on ctx.device, or undefined when λ = 0.
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
                         const torch::Tensor& targets);

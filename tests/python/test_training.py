@@ -84,6 +84,22 @@ def test_distillation_on_two_ranks_equals_one_rank(work, teacher):
     assert max_abs_diff(work, "runs/d1", "runs/d2") <= 1e-5
 
 
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_graph_rollout_trains_as_the_models_own_updates_on_one_and_two_ranks(work, teacher):
+    """train.graph_rollout=on runs each recurrent update as the graphed node's eager bodies on the
+    CPU (recompute + vjp, parameter gradients handed to autograd by one sink node per piece, so the
+    reducer's hooks see them): the same weights as the model's own updates, also across 2 ranks."""
+    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}", *EQUIVALENCE]
+    train(work, "distill", *common, "train.graph_rollout=off", "distill.out=runs/g-off")
+    train(work, "distill", *common, "train.graph_rollout=on", "distill.out=runs/g-on")
+    train(work, "distill", *common, "train.graph_rollout=on", "distill.out=runs/g-on2", ranks=2)
+    assert max_abs_diff(work, "runs/g-off", "runs/g-on") <= 1e-5
+    assert max_abs_diff(work, "runs/g-off", "runs/g-on2") <= 1e-5
+    # ...and the weights did move (the comparison is not between untrained students).
+    train(work, "distill", *common, "train.steps=1", "distill.out=runs/g-1step")
+    assert max_abs_diff(work, "runs/g-off", "runs/g-1step") > 1e-4
+
+
 def test_baseline_is_distillation_with_lambda_zero(work, teacher):
     train(work, "distill", "train.steps=3", "distill.weight=0", f"distill.teacher_checkpoint={teacher}",
           "distill.out=runs/lambda0")

@@ -179,9 +179,10 @@ void bench_cache(const BenchArgs& args, Report& report) {
   double ms_cache = 0, ms_live = 0;
   {
     trainer::cache::CachedTeacherTargets cached(tmp);
+    const auto rollout = trainer::make_training_rollout(config, student, device);
     for (const std::string mode : {"none", "cache", "live"}) {
       trainer::DistillStepContext ctx{student, &config, device, mode == "none" ? 0.0 : config.distill.weight,
-                                      nullptr, comm.get()};
+                                      nullptr, comm.get(), rollout};
       if (mode == "cache") cached.prefetch(batch, draw.ends);
       const auto samples = time_ms(args, device, [&] {
         torch::Tensor targets;

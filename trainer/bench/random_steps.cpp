@@ -57,8 +57,10 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   // The normalisation of the query loss over ranks stays local: every rank has the same count.
   auto comm = std::make_shared<launch::LocalCommunicator>(device.type());
   const config::Config* cfg = &config;
+  // One rollout for every call, so its CUDA graphs are captured once (train.graph_rollout).
+  const auto rollout = trainer::make_training_rollout(config, student, device);
   return [=](trainer::GradReducer* reducer) {
-    trainer::DistillStepContext ctx{student, cfg, device, cfg->distill.weight, reducer, comm.get()};
+    trainer::DistillStepContext ctx{student, cfg, device, cfg->distill.weight, reducer, comm.get(), rollout};
     return trainer::distill_step(ctx, *batch, ends, targets).loss;
   };
 }

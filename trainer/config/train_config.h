@@ -32,6 +32,11 @@ struct TrainConfig {
   // the paper sizes need on 80 GB (the student's rollout above all); same losses and gradients.
   std::string activation_checkpointing = "full";
   int64_t recompute_chunk = 256;  // images per recomputed ViT chunk (backward holds one chunk)
+  // Student training: each recurrent update one autograd node replaying CUDA graphs (forward, and
+  // recompute + backward; models/student_update_graph.h). auto = on CUDA; on = also on CPU, where
+  // the same node runs eagerly (tests); off = the model's own update. Recomputes the update in
+  // backward whatever activation_checkpointing says (as "full" does).
+  std::string graph_rollout = "auto";
 
   template <class V>
   void visit(V& v) {
@@ -54,6 +59,9 @@ struct TrainConfig {
             "none|encoder|full: recompute in backward instead of storing (encoder = every ViT; full = + teacher "
             "blocks and student recurrent update)");
     v.field("recompute_chunk", recompute_chunk, "images per recomputed ViT chunk (activation_checkpointing != none)");
+    v.field("graph_rollout", graph_rollout,
+            "auto|on|off: student training's recurrent updates as CUDA graphs, recomputed in backward (auto = on "
+            "CUDA; on = also on CPU, eagerly)");
   }
   void validate(const Validator& c) const {
     c.positive("min_len", min_len);
@@ -70,6 +78,7 @@ struct TrainConfig {
     c.one_of("device", device, {"auto", "cpu", "cuda"});
     c.one_of("activation_checkpointing", activation_checkpointing, {"none", "encoder", "full"});
     c.positive("recompute_chunk", recompute_chunk);
+    c.one_of("graph_rollout", graph_rollout, {"auto", "on", "off"});
   }
 };
 
