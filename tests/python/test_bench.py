@@ -93,6 +93,25 @@ def test_student_train():
     assert r["segments"] == 4 and r["steps"] == 12 and r["queries_per_segment"] == 2
 
 
+@pytest.mark.parametrize("case, extra", [
+    ("teacher-train", ["--lengths", "4", "--queries", "2"]),
+    ("student-train", ["--lengths", "3", "--queries", "2"]),
+])
+def test_profile_writes_a_chrome_trace_and_a_summary_that_agrees_with_it(tmp_path, case, extra):
+    records = bench(case, "--batch-sizes", "2", *extra, "--profile", str(tmp_path / "prof"))
+    (r,) = check(records, case, {"profile_trace", "profile_wall_ms", "profile_top"})
+    trace = json.loads((tmp_path / "prof" / f"{case}-b2-T{extra[1]}.json").read_text())
+    assert r["profile_trace"].endswith(f"{case}-b2-T{extra[1]}.json")
+    # The summary's entries are "ms calls name"; each named op occurs in the trace that many times.
+    top = [entry.split(" ", 2) for entry in r["profile_top"].split("; ")]
+    assert len(top) == 12
+    ops = [e["name"] for e in trace["traceEvents"] if e.get("cat") == "cpu_op"]
+    for ms, calls, name in top[:3]:
+        assert float(ms) > 0 and float(ms) <= r["profile_wall_ms"]
+        assert ops.count(name) == int(calls), name
+    assert "profile_gpu_busy_fraction" not in r  # CPU: no kernels to measure
+
+
 def test_scaling():
     records = bench("scaling", "--lengths", "4,8,16")
     mine = check(records, "scaling", {"model", "batch", "T", "per_step_ms", "peak_mem_bytes"})

@@ -19,6 +19,7 @@
 #include "models/model_stats.h"
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
+#include "trainer/bench/step_profiler.h"
 #include "trainer/distill_stage.h"
 #include "trainer/model_factory.h"
 
@@ -67,6 +68,10 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                                                      o.memory.dim / o.memory.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device))
           .set("loss", loss.item<double>());
+      if (!args.profile.empty()) {
+        profile_step(args.profile, "student-train-b" + std::to_string(b) + "-T" + std::to_string(t), device, step,
+                     record);
+      }
       // distill_step interleaves forward and backward (one backward per detached piece): one phase.
       CountedStep counted(*student, args.config, device);
       run_step(&counted.reducer());  // the earlier pieces' backward under no_sync, as in distill

@@ -18,6 +18,7 @@
 #include "models/model_stats.h"
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
+#include "trainer/bench/step_profiler.h"
 #include "trainer/model_factory.h"
 
 namespace chimera::bench {
@@ -70,6 +71,10 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
           .set("sdpa_kernel_vit", sdpa_kernel_for(device, bf16, 1, o.obs.vit.heads, 1 + o.obs.vit.num_patches(),
                                                   o.obs.vit.embed_dim / o.obs.vit.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device));
+      if (!args.profile.empty()) {
+        profile_step(args.profile, "teacher-train-b" + std::to_string(b) + "-T" + std::to_string(t), device, step,
+                     record);
+      }
       CountedStep counted(*teacher, args.config, device);
       const auto loss = forward();
       counted.mark("forward");

@@ -95,6 +95,7 @@ void add_bench_command(CommandSet& commands) {
         bench_args.graph = !no_graph;
         bench_args.bf16_weights = !fp32_weights;
         bench_args.reference = knobs.reference;
+        bench_args.profile = knobs.profile;
         if (!checkpointing.empty()) bench_args.config.train.activation_checkpointing = checkpointing;
         if (bench_args.reference && name != "student-step" && name != "teacher-train" && name != "student-train") {
           throw std::invalid_argument("bench --reference: only for student-step, teacher-train and student-train");
@@ -143,6 +144,9 @@ void add_bench_command(CommandSet& commands) {
   sub->add_flag("--fp32-weights", fp32_weights,
                 "student-step / scaling: the graphed step on the fp32 master weights under autocast "
                 "(default on CUDA: a bf16 copy of the weights)");
+  sub->add_option("--profile", knobs.profile,
+                  "teacher-train / student-train: one more step under the Kineto profiler; its Chrome trace goes "
+                  "to this folder and a summary (GPU busy fraction, top kernels) into the record");
   sub->add_flag("--reference", knobs.reference,
                 "also time bench/reference (PyTorch eager, same sizes) and report our/their ratio");
 }
