@@ -4,6 +4,7 @@
 
 #include <utility>
 
+#include "models/memories/memory_factory.h"
 #include "models/step_autocast.h"
 
 #ifdef CHIMERA_HAS_CUDA
@@ -17,14 +18,36 @@ namespace chimera::models {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
+// The memory F and G run on with bf16 weights: a copy of `memory` whose matmul weights (Linear and
+// GRUCell weights: autocast casts them to bf16 at every use anyway) are bf16 and whose other
+// parameters (norms, biases, slot embeddings, M_0: used at fp32 by autocast) stay fp32. Under
+// autocast it computes exactly what `memory` computes (the same bf16 values enter every matmul)
+// without casting ~all the weights twice per step; the gradients w.r.t. the bf16 copies are the
+// bf16 gradients autocast would cast up, accumulated in fp32.
+std::shared_ptr<StudentMemoryImpl> bf16_weight_copy(const StudentMemoryOptions& options, const torch::Device& device) {
+  auto copy = make_student_memory(options);
+  copy->to(device);
+  torch::NoGradGuard no_grad;
+  for (const auto& module : copy->modules(/*include_self=*/true)) {
+    std::vector<torch::Tensor> weights;
+    if (auto* linear = module->as<torch::nn::Linear>()) weights = {linear->weight};
+    if (auto* cell = module->as<torch::nn::GRUCell>()) weights = {cell->weight_ih, cell->weight_hh};
+    for (auto& w : weights) w.set_data(w.to(torch::kBFloat16));
+  }
+  return copy;
+}
+
 struct TrainingUpdateGraph::State : torch::CustomClassHolder {
-  std::shared_ptr<StudentMemoryImpl> memory;
+  std::shared_ptr<StudentMemoryImpl> source;  // the model's memory (fp32 master weights)
+  std::shared_ptr<StudentMemoryImpl> memory;  // what F and G run: source, or its bf16-weight copy
+  std::vector<torch::Tensor> sources;         // source's trainable parameters (gradients go here)
+  std::vector<uint32_t> source_versions;      // their version counters at the last refresh
   TrainingUpdateGraphOptions options;
   torch::Device device{torch::kCPU};
   bool autocast = false;
   bool graphed = false;
   int64_t sinks_run = 0;             // GradientSink backwards so far: a token is good for one
-  std::vector<torch::Tensor> params;  // the memory's trainable parameters
+  std::vector<torch::Tensor> params;  // memory's trainable parameters, in the order of `sources`
   torch::Tensor acc_flat;            // one fp32 buffer, zeroed in one op
   std::vector<torch::Tensor> acc;    // per parameter, views of acc_flat
   // Static buffers: graph inputs and outputs (on the eager path they hold the last values).
@@ -91,6 +114,20 @@ struct TrainingUpdateGraph::State : torch::CustomClassHolder {
     StepAutocast scope(autocast, /*cache=*/false);
     backward_body();
     return {grad_memory.clone(), grad_prepared.clone()};
+  }
+
+  // With a weight copy: copies the master weights in (in place: the graphs stay valid) when any
+  // changed since the last time (an optimizer step, a checkpoint load bump their versions).
+  void refresh_weights() {
+    if (memory == source) return;
+    bool changed = false;
+    for (size_t k = 0; k < sources.size() && !changed; ++k) changed = sources[k]._version() != source_versions[k];
+    if (!changed) return;
+    torch::NoGradGuard no_grad;
+    for (size_t k = 0; k < sources.size(); ++k) {
+      params[k].copy_(sources[k]);
+      source_versions[k] = sources[k]._version();
+    }
   }
 
   // The accumulated parameter gradients (zeros for a parameter update_prepared does not use, e.g.
@@ -177,7 +214,7 @@ class GradientSink : public torch::autograd::Function<GradientSink> {
   static variable_list forward(AutogradContext* ctx, StatePtr state, at::TensorList params) {
     (void)params;  // only edges: their gradients are this node's outputs
     ctx->saved_data["state"] = c10::IValue::make_capsule(std::move(state));
-    return {torch::zeros({}, params.front().options())};
+    return {torch::zeros({}, params.front().options())};  // fp32, like the gradients it stands for
   }
 
   static variable_list backward(AutogradContext* ctx, variable_list grad_outputs) {
@@ -200,21 +237,32 @@ TrainingUpdateGraph::TrainingUpdateGraph(StudentModel model, const TrainingUpdat
               "TrainingUpdateGraph: memory (", options.batch, ", state...) and prepared (", options.batch,
               ", P) expected, got ", memory_example.sizes(), " and ", prepared_example.sizes());
   auto& s = *s_;
-  s.memory = model->memory_;
+  s.source = model->memory_;
   s.options = options;
   s.device = device;
   s.autocast = options.bf16 && device.is_cuda();
+  s.memory = s.autocast && options.bf16_weights ? bf16_weight_copy(model->options.memory, device) : s.source;
+  const auto source_params = s.source->named_parameters();
+  const auto run_params = s.memory->named_parameters();
+  TORCH_CHECK(source_params.size() == run_params.size(), "TrainingUpdateGraph: the weight copy has ",
+              run_params.size(), " parameters, the memory ", source_params.size());
   int64_t numel = 0;
-  for (const auto& p : s.memory->parameters()) {
+  for (size_t k = 0; k < source_params.size(); ++k) {
+    const auto& p = source_params[k].value();
     if (!p.requires_grad()) continue;
     TORCH_CHECK(p.scalar_type() == torch::kFloat32 && p.device() == device,
                 "TrainingUpdateGraph: the memory's parameters must be float32 on ", device);
-    s.params.push_back(p);
+    TORCH_CHECK(run_params[k].key() == source_params[k].key(), "TrainingUpdateGraph: weight copy parameter ",
+                run_params[k].key(), " where the memory has ", source_params[k].key());
+    s.sources.push_back(p);
+    s.source_versions.push_back(p._version() + 1);  // != now: the first refresh copies
+    s.params.push_back(run_params[k].value());
     numel += p.numel();
   }
+  s.refresh_weights();
   s.acc_flat = torch::zeros({numel}, torch::TensorOptions().device(device).dtype(torch::kFloat32));
   int64_t offset = 0;
-  for (const auto& p : s.params) {
+  for (const auto& p : s.sources) {
     s.acc.push_back(s.acc_flat.narrow(0, offset, p.numel()).view(p.sizes()));
     offset += p.numel();
   }
@@ -251,12 +299,13 @@ torch::Tensor TrainingUpdateGraph::update(const torch::Tensor& memory, const tor
   const auto m = memory.scalar_type() == s.fwd_memory.scalar_type() ? memory : memory.to(s.fwd_memory.scalar_type());
   const auto p =
       prepared.scalar_type() == s.fwd_prepared.scalar_type() ? prepared : prepared.to(s.fwd_prepared.scalar_type());
+  s.refresh_weights();
   if (!torch::GradMode::is_enabled() || !(m.requires_grad() || p.requires_grad() || !s.params.empty())) {
     return s.run_forward(m, p);
   }
   // One sink per backward: a new token once the last one's sink has run.
   if (!s.params.empty() && (!token_.defined() || token_generation_ != s.sinks_run)) {
-    token_ = GradientSink::apply(s_, at::TensorList(s.params))[0];
+    token_ = GradientSink::apply(s_, at::TensorList(s.sources))[0];
     token_generation_ = s.sinks_run;
   }
   return UpdateNode::apply(s_, m, p, token_)[0];
@@ -266,8 +315,9 @@ bool TrainingUpdateGraph::graphed() const { return s_->graphed; }
 
 // ---- any batch size ---------------------------------------------------------------------
 
-TrainingRollout::TrainingRollout(StudentModel model, const torch::Device& device, bool bf16, bool use_graph)
-    : model_(std::move(model)), device_(device), bf16_(bf16), use_graph_(use_graph) {}
+TrainingRollout::TrainingRollout(StudentModel model, const torch::Device& device, bool bf16, bool use_graph,
+                                 bool bf16_weights)
+    : model_(std::move(model)), device_(device), bf16_(bf16), use_graph_(use_graph), bf16_weights_(bf16_weights) {}
 
 TrainingRollout::~TrainingRollout() = default;
 
@@ -279,6 +329,7 @@ torch::Tensor TrainingRollout::update(const torch::Tensor& memory, const torch::
     o.batch = batch;
     o.bf16 = bf16_;
     o.use_graph = use_graph_;
+    o.bf16_weights = bf16_weights_;
     it = graphs_.emplace(batch, std::make_unique<TrainingUpdateGraph>(model_, o, device_, memory, prepared)).first;
   }
   last_ = it->second.get();

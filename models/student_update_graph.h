@@ -28,6 +28,12 @@
 // (use one per batch size, see TrainingRollout). The state's dtype is fixed by the first
 // memory given (M_0), the prepared input's by the first p_t.
 //
+// bf16 weights (the default with bf16 on CUDA): autocast casts every matmul weight to bf16 at each
+// use, i.e. twice per step (forward, recompute) for ~all of the memory's bytes. The graphs run on
+// a copy whose Linear / GRUCell weights are bf16 (the rest fp32), refreshed in place whenever the
+// master weights' version counters moved (after each optimizer step): the same bf16 operands, so
+// the same results, and the gradients w.r.t. the copy are accumulated in fp32 for the masters.
+//
 //   TrainingUpdateGraph g(student, {.batch = 32}, device, memory0, prepared.select(1, 0));
 //   for t: m = g.update(m, prepared.select(1, t));       // m carries a grad_fn
 //   loss.backward();                                      // .grad() of every parameter set
@@ -43,6 +49,8 @@ namespace chimera::models {
 struct TrainingUpdateGraphOptions {
   int64_t batch = 1;
   bool bf16 = true;       // bf16 autocast on CUDA (fp32 master weights); ignored elsewhere
+  bool bf16_weights = true;  // with bf16: run on a copy whose matmul weights are bf16, refreshed when
+                             // the master weights change (same numbers, no per-step weight casts)
   int64_t warmup = 3;     // eager forward+backward runs on a side stream before capture
   bool use_graph = true;  // false = the same bodies eagerly, even on CUDA (for comparisons)
 };
@@ -78,7 +86,8 @@ class TrainingUpdateGraph {
 //   m = rollout.update(m, p_t);  ...  loss.backward();
 class TrainingRollout {
  public:
-  TrainingRollout(StudentModel model, const torch::Device& device, bool bf16, bool use_graph = true);
+  TrainingRollout(StudentModel model, const torch::Device& device, bool bf16, bool use_graph = true,
+                  bool bf16_weights = true);
   ~TrainingRollout();
   torch::Tensor update(const torch::Tensor& memory, const torch::Tensor& prepared);
   bool graphed() const;  // the last update() used a CUDA graph
@@ -86,7 +95,7 @@ class TrainingRollout {
  private:
   StudentModel model_;
   torch::Device device_;
-  bool bf16_, use_graph_;
+  bool bf16_, use_graph_, bf16_weights_;
   TrainingUpdateGraph* last_ = nullptr;
   std::map<int64_t, std::unique_ptr<TrainingUpdateGraph>> graphs_;
 };

@@ -163,6 +163,30 @@ void graph_equals_eager(bool bf16, double rtol, double atol) {
   }
 }
 
+// The bf16 weight copy computes what autocast computes on the fp32 masters (the same bf16
+// operands), also after the masters changed in place (the copy follows their versions).
+TEST(TrainingUpdateGraph, Bf16WeightCopyEqualsAutocastOnMasterWeights_CUDA) {
+  SKIP_WITHOUT_CUDA();
+  const torch::Device cuda(torch::kCUDA);
+  torch::manual_seed(11);
+  StudentModel s(testing::tiny_student_options());
+  s->to(cuda);
+  const auto obs = torch::randn({4, 6, s->options.memory.obs_dim}, cuda);
+  const auto goals = torch::randn({4, 3, 3, 28, 28}, cuda);
+  testing::Bf16 autocast;
+  TrainingRollout masters(s, cuda, /*bf16=*/true, /*use_graph=*/false, /*bf16_weights=*/false);
+  TrainingRollout copy(s, cuda, true, /*use_graph=*/true, /*bf16_weights=*/true);
+  for (int round = 0; round < 2; ++round) {
+    SCOPED_TRACE(round);
+    const auto expected = run_rollout(s, obs, goals, &masters);
+    const auto actual = run_rollout(s, obs, goals, &copy);
+    EXPECT_TRUE(torch::allclose(actual.final_memory, expected.final_memory, 1e-3, 1e-5));
+    expect_same_grads(expected.grads, actual.grads, 1e-3, 1e-5);
+    torch::NoGradGuard no_grad;
+    for (auto& p : s->parameters()) p.add_(0.01 * torch::randn_like(p));  // as an optimizer step would
+  }
+}
+
 TEST(TrainingUpdateGraph, GraphEqualsEagerFp32_CUDA) {
   SKIP_WITHOUT_CUDA();
   graph_equals_eager(false, 1e-4, 1e-6);
