@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "data/image_norm.h"
 #include "data/rng.h"
 #include "models/pose.h"
 
@@ -83,10 +82,10 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
     batch.episodes.push_back(s.episode);
     batch.starts.push_back(s.start);
   }
-  batch.rgb = normalize_images(torch::stack(rgb));  // (B, T, 3, S, S)
+  batch.rgb = torch::stack(rgb);  // (B, T, S, S, 3) uint8 as stored: normalized on the device (image_norm.h)
   batch.odometry = torch::stack(odom);
   batch.poses = torch::stack(poses);
-  const int64_t S = batch.rgb.size(-1);
+  const int64_t S = batch.rgb.size(-2);
 
   for (int64_t step : query_steps(T)) {
     std::vector<std::vector<int64_t>> obs(B), alt(B);
@@ -118,7 +117,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
     }
     QuerySet qs;
     qs.step = step;
-    qs.images = torch::zeros({B, Q, 3, S, S});
+    qs.images = torch::zeros({B, Q, S, S, 3}, torch::kUInt8);  // padding: masked by `valid` when normalized
     qs.translation = torch::zeros({B, Q, 3});
     qs.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
     qs.is_alt = torch::zeros({B, Q}, torch::kBool);
@@ -137,7 +136,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed) c
       }
       if (na > 0) {
         auto idx = torch::tensor(alt[b], torch::kInt64);
-        qs.images[b].narrow(0, no, na).copy_(normalize_images(s.file->read_alt_rgb_at(s.local, alt[b])));
+        qs.images[b].narrow(0, no, na).copy_(s.file->read_alt_rgb_at(s.local, alt[b]));
         qpose.push_back(s.alt_poses.index_select(0, idx));
         qs.is_alt[b].narrow(0, no, na).fill_(true);
       }

@@ -4,6 +4,7 @@
 
 #include <iostream>
 
+#include "data/image_norm.h"
 #include "launch/world.h"
 #include "models/losses.h"
 #include "trainer/autocast.h"
@@ -43,7 +44,7 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   const torch::Device device = ctx.device;
   auto& student = ctx.student;
   const bool distill = targets.defined();
-  const auto images = batch.rgb.to(device, /*non_blocking=*/true);
+  const auto images = data::normalize_on_device(batch.rgb, device);  // (B, T, 3, S, S)
   const auto odometry = batch.odometry.to(device, true);
   const int64_t batch_size = images.size(0);
 
@@ -72,7 +73,8 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
       if (next_end < ends.size() && t + 1 == ends[next_end]) {
         const data::QuerySet& q = batch.queries[next_end];
         const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
-        const auto pose = student->decode(memory, q.images.to(device, true)).to(torch::kFloat32);
+        const auto pose =
+            student->decode(memory, data::normalize_on_device(q.images, device, q.valid)).to(torch::kFloat32);
         const auto rpe = rpe_scales[next_end] * models::rpe_loss(pose, target, q.valid.to(device, true));
         auto loss = rpe;
         rpe_sum = rpe_sum + rpe.detach();

@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include "data/image_norm.h"
 #include "models/losses.h"
 #include "trainer/autocast.h"
 #include "trainer/model_factory.h"
@@ -38,9 +39,9 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
       [&](int64_t step) {
         const data::Batch batch = loader.next();
         const data::QuerySet& q = batch.queries.back();
-        const auto images = batch.rgb.to(device, /*non_blocking=*/true);
+        const auto images = data::normalize_on_device(batch.rgb, device);  // (B, T, 3, S, S)
         const auto odometry = batch.odometry.to(device, true);
-        const auto goals = q.images.to(device, true);
+        const auto goals = data::normalize_on_device(q.images, device, q.valid);  // (B, Q, 3, S, S)
         const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
         const auto valid = q.valid.to(device, true);
         const int64_t patches = (goals.size(3) / patch) * (goals.size(4) / patch);

@@ -4,6 +4,7 @@
 
 #include "checkpoints/checkpoint.h"
 #include "checkpoints/checkpoint_store.h"
+#include "data/image_norm.h"
 #include "trainer/autocast.h"
 #include "trainer/model_factory.h"
 
@@ -54,7 +55,7 @@ torch::Tensor LiveTeacherTargets::targets(const data::Batch& batch, const std::v
   torch::NoGradGuard no_grad;
   AutocastGuard autocast(device, bf16_);
   const int64_t longest = ends.back();
-  const auto images = batch.rgb.narrow(1, 0, longest).to(device, true);
+  const auto images = data::normalize_on_device(batch.rgb.narrow(1, 0, longest), device);
   const auto odometry = batch.odometry.narrow(1, 0, longest).to(device, true);
   const auto obs = teacher_->encode_frames(images, odometry);
   return bottleneck_at_ends(teacher_, obs, ends).to(torch::kFloat32);

@@ -28,6 +28,24 @@ class BatchTest : public ::testing::Test {
 std::string BatchTest::dir_;
 std::shared_ptr<EpisodeDataset> BatchTest::dataset_;
 
+// The host path the loaders used before images travelled as uint8: (..., H, W, 3) uint8 ->
+// (..., 3, H, W) float32, verbatim.
+torch::Tensor old_host_normalize(const torch::Tensor& rgb) {
+  const auto mean = torch::tensor({0.485f, 0.456f, 0.406f}).view({3, 1, 1});
+  const auto sd = torch::tensor({0.229f, 0.224f, 0.225f}).view({3, 1, 1});
+  auto x = rgb.to(torch::kFloat32).movedim(-1, -3).div_(255.0f);
+  return ((x - mean) / sd).contiguous();
+}
+
+// What the old BatchBuilder put in QuerySet::images: the normalized frames, zeros for padding.
+torch::Tensor old_query_images(const QuerySet& q) {
+  auto out = torch::zeros({q.images.size(0), q.images.size(1), 3, q.images.size(2), q.images.size(3)});
+  for (int64_t b = 0; b < q.images.size(0); ++b)
+    for (int64_t k = 0; k < q.images.size(1); ++k)
+      if (q.valid[b][k].item<bool>()) out[b][k].copy_(old_host_normalize(q.images[b][k]));
+  return out;
+}
+
 TEST(ImageNorm, RoundTripAndValues) {
   auto u8 = torch::randint(0, 256, {2, 5, 4, 3}, torch::kUInt8);
   auto x = normalize_images(u8);
@@ -35,6 +53,30 @@ TEST(ImageNorm, RoundTripAndValues) {
   EXPECT_TRUE(torch::equal(denormalize_images(x), u8));
   auto white = normalize_images(torch::full({1, 1, 3}, 255, torch::kUInt8));
   EXPECT_NEAR(white[0][0][0].item<float>(), (1 - 0.485) / 0.229, 1e-5);
+}
+
+TEST(ImageNorm, OnDeviceEqualsTheOldHostFormulaBitForBit) {
+  // Every pixel value in every channel, with leading dims as a batch has them.
+  auto all = torch::arange(256, torch::kInt64).to(torch::kUInt8);
+  auto u8 = torch::stack({all, all.flip(0), all.roll(85)}, -1).view({2, 2, 8, 8, 3}).contiguous();
+  const auto x = normalize_on_device(u8, torch::kCPU);
+  EXPECT_EQ(x.sizes(), (std::vector<int64_t>{2, 2, 3, 8, 8}));
+  EXPECT_EQ(x.scalar_type(), torch::kFloat32);
+  EXPECT_TRUE(x.is_contiguous());
+  EXPECT_TRUE(torch::equal(x, old_host_normalize(u8)));
+  EXPECT_TRUE(torch::equal(normalize_images(u8), old_host_normalize(u8)));
+  // A non-contiguous view (as Batch::rgb.narrow(1, ...)) gives the same numbers.
+  EXPECT_TRUE(
+      torch::equal(normalize_on_device(u8.narrow(1, 1, 1), torch::kCPU), old_host_normalize(u8).narrow(1, 1, 1)));
+  // valid = false entries become exactly 0, the others are unchanged.
+  const auto valid = torch::tensor({true, false, false, true}, torch::kBool).view({2, 2});
+  const auto masked = normalize_on_device(u8, torch::kCPU, valid);
+  EXPECT_TRUE(torch::equal(masked[0][0], x[0][0]));
+  EXPECT_TRUE(torch::equal(masked[1][1], x[1][1]));
+  EXPECT_TRUE(torch::equal(masked[0][1], torch::zeros({3, 8, 8})));
+  EXPECT_TRUE(torch::equal(masked[1][0], torch::zeros({3, 8, 8})));
+  EXPECT_THROW(normalize_on_device(u8.to(torch::kFloat32), torch::kCPU), c10::Error);
+  EXPECT_THROW(normalize_on_device(u8, torch::kCPU, valid.view({4})), c10::Error);
 }
 
 TEST_F(BatchTest, ShapesAndGroundTruth) {
@@ -49,14 +91,16 @@ TEST_F(BatchTest, ShapesAndGroundTruth) {
   const int64_t T = b.length;
   ASSERT_GE(T, 10);
   ASSERT_LE(T, 20);
-  EXPECT_EQ(b.rgb.sizes(), (std::vector<int64_t>{3, T, 3, 28, 28}));
+  EXPECT_EQ(b.rgb.sizes(), (std::vector<int64_t>{3, T, 28, 28, 3}));
+  EXPECT_EQ(b.rgb.scalar_type(), torch::kUInt8);
   EXPECT_EQ(b.odometry.sizes(), (std::vector<int64_t>{3, T, 7}));
   EXPECT_EQ(b.poses.sizes(), (std::vector<int64_t>{3, T, 7}));
   EXPECT_TRUE(torch::allclose(b.odometry.select(1, 0), models::identity_pose({3}, torch::kFloat32)));
   ASSERT_EQ(b.queries.size(), 4u);
   EXPECT_EQ(b.queries.back().step, T - 1);
   for (const auto& q : b.queries) {
-    EXPECT_EQ(q.images.sizes(), (std::vector<int64_t>{3, 5, 3, 28, 28}));
+    EXPECT_EQ(q.images.sizes(), (std::vector<int64_t>{3, 5, 28, 28, 3}));
+    EXPECT_EQ(q.images.scalar_type(), torch::kUInt8);
     EXPECT_EQ(q.translation.sizes(), (std::vector<int64_t>{3, 5, 3}));
     EXPECT_EQ(q.rotation.sizes(), (std::vector<int64_t>{3, 5, 3, 3}));
     for (int64_t s = 0; s < 3; ++s)
@@ -147,6 +191,55 @@ TEST_F(BatchTest, LoaderIsDeterministicAndResumes) {
     EXPECT_TRUE(torch::equal(b.rgb, straight[k].rgb));
     EXPECT_TRUE(torch::equal(b.queries[0].translation, straight[k].queries[0].translation));
   }
+}
+
+// The loader's batches hold the frames as stored (uint8, channel-last); normalized with
+// normalize_on_device they equal, bit for bit, the float32 batches of the old host path.
+TEST_F(BatchTest, LoaderBatchNormalizedOnDeviceEqualsTheOldFloatPath) {
+  SamplerOptions so;
+  so.num_episodes = dataset_->num_episodes();
+  so.batch_size = 3;
+  so.seed = 5;
+  BatchOptions bo;
+  bo.min_len = 12;
+  bo.max_len = 24;
+  bo.segments = 3;
+  bo.observed_queries = 2;
+  bo.alt_queries = 6;  // more than some windows have eligible: padding queries
+  LoaderOptions lo;
+  lo.seed = 17;
+  BatchLoader loader(dataset_, so, bo, lo);
+  int64_t padded = 0;
+  for (int k = 0; k < 3; ++k) {
+    const Batch b = loader.next();
+    ASSERT_EQ(b.rgb.scalar_type(), torch::kUInt8);
+    ASSERT_EQ(b.rgb.dim(), 5);
+    EXPECT_EQ(b.rgb.size(4), 3);
+    EXPECT_FALSE(b.rgb.is_pinned());  // pin_memory off (pin_batch_cuda_test.cpp covers it on)
+    // The frames exactly as read from the file, and normalized as the old builder did.
+    std::vector<torch::Tensor> frames;
+    for (size_t s = 0; s < b.episodes.size(); ++s) {
+      int64_t local = 0;
+      auto& file = dataset_->file_of(b.episodes[s], local);
+      frames.push_back(file.read_rgb(local, b.starts[s], b.length));
+    }
+    const auto stored = torch::stack(frames);
+    EXPECT_TRUE(torch::equal(b.rgb, stored));
+    const auto images = normalize_on_device(b.rgb, torch::kCPU);
+    EXPECT_TRUE(torch::equal(images, old_host_normalize(stored)));
+    for (const auto& q : b.queries) {
+      ASSERT_EQ(q.images.scalar_type(), torch::kUInt8);
+      padded += q.valid.logical_not().sum().item<int64_t>();
+      const auto goals = normalize_on_device(q.images, torch::kCPU, q.valid);
+      EXPECT_TRUE(torch::equal(goals, old_query_images(q)));
+      // Observed queries are the (normalized) window frames, as before.
+      for (int64_t s = 0; s < q.images.size(0); ++s)
+        for (int64_t j = 0; j < q.images.size(1); ++j)
+          if (q.valid[s][j].item<bool>() && !q.is_alt[s][j].item<bool>())
+            EXPECT_TRUE(torch::equal(goals[s][j], images[s][q.frame_index[s][j].item<int64_t>()]));
+    }
+  }
+  EXPECT_GT(padded, 0);  // the padding case was exercised
 }
 
 TEST_F(BatchTest, LoaderSurfacesDataErrors) {

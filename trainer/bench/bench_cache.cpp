@@ -26,6 +26,7 @@
 
 #include "checkpoints/durable_file.h"
 #include "checkpoints/sha256.h"
+#include "data/image_norm.h"
 #include "launch/world.h"
 #include "models/model_stats.h"
 #include "trainer/cache/cache_manifest.h"
@@ -47,7 +48,7 @@ namespace fs = std::filesystem;
 data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q) {
   data::Batch batch;
   batch.length = T;
-  batch.rgb = torch::randn({B, T, 3, S, S});
+  batch.rgb = torch::randint(0, 256, {B, T, S, S, 3}, torch::kUInt8);
   batch.odometry = torch::zeros({B, T, 7});
   batch.odometry.select(2, 3).fill_(1.0);  // identity quaternion (w, x, y, z)
   batch.odometry.select(2, 0).narrow(1, 1, T - 1).fill_(0.1);
@@ -59,7 +60,7 @@ data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& en
   for (int64_t end : ends) {
     data::QuerySet q;
     q.step = end - 1;
-    q.images = torch::randn({B, Q, 3, S, S});
+    q.images = torch::randint(0, 256, {B, Q, S, S, 3}, torch::kUInt8);
     q.translation = torch::randn({B, Q, 3});
     q.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
     q.is_alt = torch::zeros({B, Q}, torch::kBool);
@@ -133,12 +134,13 @@ void bench_cache(const BenchArgs& args, Report& report) {
     teacher_model->to(device);
     teacher_model->eval();
     const auto ends = plan.ends_for_length(T);
-    const auto images = torch::randn({T, 3, S, S});
+    const auto rgb = torch::randint(0, 256, {T, S, S, 3}, torch::kUInt8);  // as read from the episode file
     auto odometry = torch::zeros({T, 7});
     odometry.select(1, 3).fill_(1.0);
     const auto samples = time_ms(args, device, [&] {
-      trainer::cache::episode_prefix_targets(teacher_model, images, odometry, ends, config.cache.prefix_batch, device,
-                                             bf16);
+      // As trainer/cache/cache_builder.cpp: normalized on the device, then the prefixes.
+      trainer::cache::episode_prefix_targets(teacher_model, data::normalize_on_device(rgb, device), odometry, ends,
+                                             config.cache.prefix_batch, device, bf16);
     });
     double flops = T * models::observation_encoder_flops(teacher_options.obs);
     for (size_t first = 0; first < ends.size(); first += config.cache.prefix_batch) {

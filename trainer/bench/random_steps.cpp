@@ -38,13 +38,14 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   const auto f = torch::TensorOptions().device(device);
   auto batch = std::make_shared<data::Batch>();
   batch->length = total;
-  batch->rgb = torch::randn({b, total, 3, side, side}, f);
+  const auto u8 = f.dtype(torch::kUInt8);  // images as the loader gives them (normalized in the step)
+  batch->rgb = torch::randint(0, 256, {b, total, side, side, 3}, u8);
   batch->odometry = torch::randn({b, total, 7}, f);
   std::vector<int64_t> ends;
   for (int64_t k = 1; k <= n; ++k) {
     data::QuerySet qs;
     qs.step = k * t - 1;
-    qs.images = torch::randn({b, queries, 3, side, side}, f);
+    qs.images = torch::randint(0, 256, {b, queries, side, side, 3}, u8);
     qs.translation = torch::randn({b, queries, 3}, f);
     qs.rotation = torch::randn({b, queries, 3, 3}, f);
     qs.valid = torch::ones({b, queries}, torch::kBool);  // on the host, as the loader gives it

@@ -89,7 +89,7 @@ TargetRows compute_chunk(models::TeacherModel& teacher, data::EpisodeDataset& da
     if (ends.empty()) continue;  // shorter than the shortest sequence the plan draws
     const int64_t T = ends.back();
     // Exactly what data::BatchBuilder gives the distiller for a window at the episode start.
-    const auto images = data::normalize_images(file.read_rgb(local, 0, T));  // (T, 3, S, S)
+    const auto images = data::normalize_on_device(file.read_rgb(local, 0, T), device);  // (T, 3, S, S)
     auto odometry = file.read_odometry(local).narrow(0, 0, T).clone();       // (T, 7)
     odometry[0] = models::identity_pose({}, torch::kFloat32);
     const auto targets =

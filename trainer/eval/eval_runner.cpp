@@ -247,7 +247,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
         if (counted % comm->size() != static_cast<int64_t>(comm->rank())) continue;  // this rank's share
         int64_t local = 0;
         auto& file = dataset->file_of(episode, local);
-        const auto images = data::normalize_images(file.read_rgb(local, 0, length)).unsqueeze(0).to(device);
+        const auto images = data::normalize_on_device(file.read_rgb(local, 0, length), device).unsqueeze(0);
         const auto odometry = file.read_odometry(local).narrow(0, 0, length).unsqueeze(0).to(device);
         const auto poses = file.read_poses(local).narrow(0, 0, length).to(torch::kFloat64);
         // Stability at the longest length only, so N_t and the histogram describe the same sequences.
@@ -276,7 +276,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
           if (eligible.numel() == 0) continue;
           std::vector<int64_t> indices(eligible.data_ptr<int64_t>(), eligible.data_ptr<int64_t>() + eligible.numel());
           const auto rgb = observed ? file.read_rgb_at(local, indices) : file.read_alt_rgb_at(local, indices);
-          const auto goals = data::normalize_images(rgb).to(device);
+          const auto goals = data::normalize_on_device(rgb, device);
           const auto truth = models::relative_pose(poses[m - 1].unsqueeze(0), query_poses.index_select(0, eligible));
           auto pred = decode(model, memories.at_grid[static_cast<int64_t>(g)], goals).to(torch::kFloat64).cpu();
           if (hooks.predictions) pred = hooks.predictions(pred, truth).to(torch::kFloat64).cpu();
