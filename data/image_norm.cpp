@@ -23,11 +23,14 @@ torch::Tensor normalize_on_device(const torch::Tensor& rgb, const torch::Device&
                                    valid.sizes() == rgb.sizes().slice(0, rgb.dim() - 3)),
               "normalize_images: valid must be bool ", rgb.sizes().slice(0, rgb.dim() - 3), ", got ", valid.sizes());
   const auto f = torch::TensorOptions().dtype(torch::kFloat32).device(device);
-  auto x = rgb.to(device, /*non_blocking=*/true).to(torch::kFloat32).movedim(-1, -3);  // (..., 3, H, W)
+  // One float tensor, written once by the layout + dtype copy and then normalised in place: at
+  // training sizes a batch's frames are GBs, so no full-size temporaries.
+  const auto chw = rgb.to(device, /*non_blocking=*/true).movedim(-1, -3);  // (..., 3, H, W) uint8 view
+  auto out = torch::empty(chw.sizes(), f);
+  out.copy_(chw);
   // A 0-dim tensor on the device, not a Scalar: with a CPU scalar CUDA computes x * (1/255),
   // which differs from the CPU's x / 255 in the last bit for some pixel values.
-  x = x.div(torch::full({}, 255.0f, f));
-  auto out = ((x - per_channel(kMean, f)) / per_channel(kStd, f)).contiguous();
+  out.div_(torch::full({}, 255.0f, f)).sub_(per_channel(kMean, f)).div_(per_channel(kStd, f));
   if (valid.defined()) {
     std::vector<int64_t> shape(valid.sizes().begin(), valid.sizes().end());
     shape.insert(shape.end(), {1, 1, 1});
