@@ -39,6 +39,8 @@ World& World::init(const WorldOptions& options) {
   return *g_world;
 }
 
+World* World::current() { return g_world; }
+
 World::World(const WorldOptions& options) : hostname_(host_name()) {
   info_ = discover_world(process_env());
   if (!info_.needs_mpi()) check_world_consistency(info_, 0, 1);

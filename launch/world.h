@@ -32,6 +32,8 @@ class World {
   // Throws LaunchError on an inconsistent launch (e.g. srun singletons).
   static World& init(const WorldOptions& options = {});
   static World& get() { return init(); }
+  // The world if init() has run, else null (does not initialise MPI).
+  static World* current();
 
   const WorldInfo& info() const { return info_; }
   int rank() const { return info_.rank; }

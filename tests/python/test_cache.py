@@ -139,6 +139,23 @@ def test_killed_build_resumes_without_recomputing_and_ends_identical(work):
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
+def test_an_error_on_one_rank_ends_the_whole_build_at_once_naming_the_rank(work):
+    """Rank 1 alone cannot make its build folder (a file sits where it goes): its one-line error
+    aborts the job with its exit code while rank 0 computes on, instead of rank 0 waiting in the
+    shard all-gather until distributed.timeout_s and rank 1 in MPI_Finalize."""
+    out = work / "runs/cache-one-rank-fails"
+    (out / ".build").mkdir(parents=True)
+    (out / ".build" / "rank-00001").write_text("in the way")
+    start = time.time()
+    r = build(work, out, "distributed.timeout_s=120", ok=False, ranks=2)
+    elapsed = time.time() - start
+    output = r.stdout + r.stderr
+    assert r.returncode == 1, output[-3000:]
+    assert elapsed < 30, output[-3000:]
+    assert re.search(r"chimera: rank 1 \(host [^)]*\): error: .*rank-00001", output), output[-3000:]
+    assert not (out / "manifest.yaml").exists()  # not a cache: `cache verify` and distill refuse it
+
+
 def test_two_ranks_write_shards_whose_union_is_the_one_rank_cache(work):
     out = work / "runs/cache-2"
     build(work, out, ranks=2)

@@ -105,7 +105,7 @@ TargetRows compute_chunk(models::TeacherModel& teacher, data::EpisodeDataset& da
   return rows;
 }
 
-// Removes temp files a killed process left (chunk-*.bin.tmp, shard *.h5.tmp).
+// Removes temp files a killed process left in this rank's own folder (chunk-*.bin.tmp).
 void remove_temp_files(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) return;
@@ -209,7 +209,12 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
   });
   fs::create_directories(rank_dir);
   remove_temp_files(rank_dir);
-  remove_temp_files(out);
+  // In the shared folder only this rank's own shard temp: another rank may be writing its own
+  // already (a faster rank's shard.tmp removed under it was a lost shard and a hung job).
+  {
+    std::error_code ec;
+    fs::remove(out / (shard_file_name(rank, W) + ".tmp"), ec);
+  }
 
   // This rank's episodes, in chunks of cache.commit_episodes.
   std::vector<Chunk> chunks;

@@ -2,16 +2,27 @@
 // error into one clear line on stderr and an exit code (DESIGN.md §8):
 //   2  usage / config / refused input (std::invalid_argument and CLI11 errors)
 //   1  runtime failure (any other exception)
+// Under several ranks an error ends the whole job (MPI_Abort with that code, the rank named): a
+// rank that just returned would leave the others waiting in their next collective until
+// distributed.timeout_s, and itself in MPI_Finalize, which waits for them.
 #include <c10/util/Exception.h>
 
 #include <iostream>
 
+#include "launch/world.h"
 #include "trainer/cli/command.h"
 
 namespace {
 
 // c10::Error carries a C++ backtrace in what(); keep the first line only.
 std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+int fail(int code, const std::string& what) {
+  const std::string line = "error: " + first_line(what);
+  if (auto* world = chimera::launch::World::current(); world && world->size() > 1) world->abort(code, line);
+  std::cerr << "chimera: " << line << "\n";
+  return code;
+}
 
 }  // namespace
 
@@ -52,13 +63,10 @@ int main(int argc, char** argv) {
     const auto* run = commands.selected();
     return run ? (*run)() : 2;
   } catch (const std::invalid_argument& e) {
-    std::cerr << "chimera: error: " << first_line(e.what()) << "\n";
-    return 2;
+    return fail(2, e.what());
   } catch (const c10::Error& e) {
-    std::cerr << "chimera: error: " << first_line(e.what_without_backtrace()) << "\n";
-    return 1;
+    return fail(1, e.what_without_backtrace());
   } catch (const std::exception& e) {
-    std::cerr << "chimera: error: " << first_line(e.what()) << "\n";
-    return 1;
+    return fail(1, e.what());
   }
 }
