@@ -8,7 +8,7 @@
 # packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given).
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
 # BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
-# binary can be given as CHIMERA_BIN to skip the build; BUILD_TARGET (e.g. chimera) builds one target. CTEST_ARGS (e.g. "-R _CUDA") is passed
+# binary can be given as CHIMERA_BIN to skip the build; BUILD_TARGET (e.g. "chimera chimera_models_tests") builds only those targets. CTEST_ARGS (e.g. "-R _CUDA") is passed
 # to ctest in the tests step.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 1
@@ -27,8 +27,9 @@ for step in "${steps[@]}"; do
   t0=$(date +%s)
   case "$step" in
     build)
+      # shellcheck disable=SC2086  # BUILD_TARGET: several target names, split on purpose
       cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >"$out/configure.log" 2>&1 &&
-        cmake --build "$build_dir" -j "$(nproc)" ${BUILD_TARGET:+--target "$BUILD_TARGET"} >"$out/build.log" 2>&1
+        cmake --build "$build_dir" -j "$(nproc)" ${BUILD_TARGET:+--target $BUILD_TARGET} >"$out/build.log" 2>&1
       rc=$?
       [ $rc -ne 0 ] && grep -m5 -A10 "error" "$out/build.log" "$out/configure.log" | head -60 ;;
     tests)
