@@ -2,6 +2,7 @@
 
 #include <torch/csrc/autograd/custom_function.h>
 
+#include <mutex>
 #include <utility>
 
 #include "models/memories/memory_factory.h"
@@ -25,7 +26,19 @@ using torch::autograd::variable_list;
 // without casting ~all the weights twice per step; the gradients w.r.t. the bf16 copies are the
 // bf16 gradients autocast would cast up, accumulated in fp32.
 std::shared_ptr<StudentMemoryImpl> bf16_weight_copy(const StudentMemoryOptions& options, const torch::Device& device) {
+  // Building a module draws its random init from the CPU generator: restore it afterwards, so the
+  // run's random stream (and a resumed run's) does not depend on when the copy was made.
+  at::Generator cpu_gen = at::globalContext().defaultGenerator(c10::Device(c10::DeviceType::CPU));
+  torch::Tensor rng_state;
+  {
+    std::lock_guard<std::mutex> lock(cpu_gen.mutex());
+    rng_state = cpu_gen.get_state();
+  }
   auto copy = make_student_memory(options);
+  {
+    std::lock_guard<std::mutex> lock(cpu_gen.mutex());
+    cpu_gen.set_state(rng_state);
+  }
   copy->to(device);
   torch::NoGradGuard no_grad;
   for (const auto& module : copy->modules(/*include_self=*/true)) {
@@ -144,6 +157,9 @@ struct TrainingUpdateGraph::State : torch::CustomClassHolder {
 #ifdef CHIMERA_HAS_CUDA
   // Warm-up on a side stream (cuBLAS / SDPA workspaces and the allocator settle), then one
   // capture of each body, each graph with its own memory pool (F and G replay in any order).
+  // Thread-local capture mode: the loader threads pin host memory (cudaHostAlloc) meanwhile,
+  // which global mode would count as an illegal call during the capture; the autograd engine's
+  // thread still records G's backward kernels, since capture follows the stream, not the thread.
   void capture() {
     const c10::cuda::CUDAGuard device_guard(device);
     torch::cuda::synchronize(device.index());
@@ -157,11 +173,11 @@ struct TrainingUpdateGraph::State : torch::CustomClassHolder {
       }
       side_stream.synchronize();
       fwd_graph = std::make_unique<at::cuda::CUDAGraph>();
-      fwd_graph->capture_begin();
+      fwd_graph->capture_begin({0, 0}, cudaStreamCaptureModeThreadLocal);
       forward_body();
       fwd_graph->capture_end();
       bwd_graph = std::make_unique<at::cuda::CUDAGraph>();
-      bwd_graph->capture_begin();
+      bwd_graph->capture_begin({0, 0}, cudaStreamCaptureModeThreadLocal);
       backward_body();
       bwd_graph->capture_end();
     }

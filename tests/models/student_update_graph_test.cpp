@@ -176,10 +176,13 @@ TEST(TrainingUpdateGraph, Bf16WeightCopyEqualsAutocastOnMasterWeights_CUDA) {
   testing::Bf16 autocast;
   TrainingRollout masters(s, cuda, /*bf16=*/true, /*use_graph=*/false, /*bf16_weights=*/false);
   TrainingRollout copy(s, cuda, true, /*use_graph=*/true, /*bf16_weights=*/true);
+  auto cpu_rng = [] { return at::globalContext().defaultGenerator(c10::Device(c10::DeviceType::CPU)).get_state(); };
   for (int round = 0; round < 2; ++round) {
     SCOPED_TRACE(round);
     const auto expected = run_rollout(s, obs, goals, &masters);
-    const auto actual = run_rollout(s, obs, goals, &copy);
+    const auto rng_before = cpu_rng();
+    const auto actual = run_rollout(s, obs, goals, &copy);  // round 0 builds the copy and the graphs
+    EXPECT_TRUE(torch::equal(cpu_rng(), rng_before)) << "making the weight copy moved the CPU generator";
     EXPECT_TRUE(torch::allclose(actual.final_memory, expected.final_memory, 1e-3, 1e-5));
     expect_same_grads(expected.grads, actual.grads, 1e-3, 1e-5);
     torch::NoGradGuard no_grad;
