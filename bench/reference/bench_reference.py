@@ -82,7 +82,8 @@ class Bench:
     def record(self, case, **fields):
         r = {"case": case, "device": device_name(self.device), "dtype": "bf16-autocast" if self.bf16 else "float32",
              "repeats": self.args.repeats, "warmup": self.args.warmup, "implementation": "pytorch-eager",
-             "torch": torch.__version__}
+             "torch": torch.__version__,
+             "activation_checkpointing": self.cfg.get("train", {}).get("activation_checkpointing", "full")}
         r.update(fields)
         self.records.append(r)
 

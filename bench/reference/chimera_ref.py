@@ -5,7 +5,11 @@ counts match exactly and a C++ state dict would load): ViT-S/14 in the DINOv2 la
 observation encoder, the Kinaema memory with its shared GRU gate, the LBHT / History
 Transformer, the pose decoder and the MIM head; attention through
 torch.nn.functional.scaled_dot_product_attention. Written the way a PyTorch user would write
-them: no fusion, no CUDA graphs, bf16 via torch.autocast by the caller.
+them: no fusion, no CUDA graphs, bf16 via torch.autocast by the caller. Activation
+checkpointing follows train.activation_checkpointing as the C++ models apply it, through
+torch.utils.checkpoint (non-reentrant): `encoder` recomputes every ViT in chunks of
+train.recompute_chunk images, `full` also each teacher block and each student update; so both
+sides of a comparison store and recompute the same things.
 
 Sizes come from a resolved Chimera config (the YAML `chimera config print` writes), read with
 pyyaml: ModelSizes.from_config(yaml.safe_load(...)).
@@ -16,6 +20,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.utils.checkpoint import checkpoint
 
 
 @dataclass
@@ -54,6 +59,10 @@ class ModelSizes:
     head_hidden: int = 384
     mim_blocks: int = 2
     mim_mask_ratio: float = 0.75
+    # train.activation_checkpointing (default full, as in C++) and train.recompute_chunk
+    recompute_encoder: bool = True
+    recompute_sequence: bool = True
+    recompute_chunk: int = 256
 
     @staticmethod
     def from_config(cfg):
@@ -80,6 +89,10 @@ class ModelSizes:
                           ("mim_blocks", "mim_blocks"), ("mim_mask_ratio", "mim_mask_ratio")):
             if key in d:
                 setattr(o, attr, type(getattr(o, attr))(d[key]))
+        train = cfg.get("train", {})
+        mode = train.get("activation_checkpointing", "full")
+        o.recompute_encoder, o.recompute_sequence = mode in ("encoder", "full"), mode == "full"
+        o.recompute_chunk = int(train.get("recompute_chunk", o.recompute_chunk))
         return o
 
     @property
@@ -89,6 +102,11 @@ class ModelSizes:
     @property
     def obs_dim(self):
         return self.num_patches * self.patch_proj_dim + self.odom_dim
+
+
+def recomputed(fn, *args):
+    """fn(*args), recomputed in backward when gradients are recorded (else just run)."""
+    return checkpoint(fn, *args, use_reentrant=False) if torch.is_grad_enabled() else fn(*args)
 
 
 def layer_norm(dim):
@@ -192,6 +210,13 @@ class ViT(nn.Module):
         return torch.cat([cls_pos, grid], 1)
 
     def forward(self, images, mask=None):
+        if not (self.o.recompute_encoder and torch.is_grad_enabled()):
+            return self.features(images, mask)
+        chunk = self.o.recompute_chunk
+        masks = mask.split(chunk) if mask is not None else [None] * len(images.split(chunk))
+        return torch.cat([recomputed(self.features, x, m) for x, m in zip(images.split(chunk), masks)])
+
+    def features(self, images, mask=None):
         n, p = images.shape[0], self.o.patch_size
         gh, gw = images.shape[2] // p, images.shape[3] // p
         x = self.patch_embed.proj(images).flatten(2).transpose(1, 2)
@@ -291,7 +316,7 @@ class HistoryTransformer(nn.Module):
                 mask[:t, :t] = torch.ones(t, t, dtype=torch.bool, device=obs.device).tril()
                 mask[:t, t:] = False
         for block in self.blocks:
-            x = block(x, mask, causal)
+            x = recomputed(block, x, mask, causal) if self.o.recompute_sequence else block(x, mask, causal)
         x = self.norm(x)
         return x[:, t:] if s else x[:, :t]
 
@@ -361,6 +386,7 @@ class MimHead(nn.Module):
 class StudentModel(nn.Module):
     def __init__(self, o: ModelSizes):
         super().__init__()
+        self.o = o
         self.obs_encoder = ObservationEncoder(o)
         self.memory = Kinaema(o)
         self.decoder = PoseDecoder(o, o.student_dim)
@@ -372,6 +398,8 @@ class StudentModel(nn.Module):
         return self.memory.init_memory(batch)
 
     def update(self, memory, obs_token):
+        if self.o.recompute_sequence:
+            return recomputed(self.memory, memory, obs_token)
         return self.memory(memory, obs_token)
 
     def decode(self, memory, goal_images):

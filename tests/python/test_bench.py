@@ -56,6 +56,62 @@ def test_reference_parameter_counts_match_chimera_info_at_tiny_size():
     assert theirs == {"student": ours["student"], "teacher": ours["teacher"]}
 
 
+def test_reference_recomputes_what_the_config_says_with_the_same_gradients():
+    """bench/reference follows train.activation_checkpointing as the C++ models do: `encoder` runs
+    every ViT again in backward, `full` also each teacher block and each student update; the
+    gradients are those of `none`."""
+    import torch
+    import chimera_ref as ref
+    cfg = yaml.safe_load(TINY.read_text())
+    counts = {}
+
+    def counting(cls, name):
+        original = getattr(cls, name)
+
+        def wrapper(self, *args, **kwargs):
+            # Blocks by width: the teacher's (teacher dim) apart from the ViT's (embed dim).
+            key = f"{cls.__name__}:{args[0].shape[-1]}" if cls is ref.TransformerBlock else cls.__name__
+            counts[key] = counts.get(key, 0) + 1
+            return original(self, *args, **kwargs)
+        return wrapper
+
+    def run(mode):
+        sizes = ref.ModelSizes.from_config({**cfg, "train": {**cfg.get("train", {}), "activation_checkpointing": mode}})
+        torch.manual_seed(0)
+        teacher, student = ref.TeacherModel(sizes), ref.StudentModel(sizes)
+        torch.manual_seed(1)
+        images, odometry = torch.randn(2, 3, 3, sizes.image_size, sizes.image_size), torch.randn(2, 3, 7)
+        goals = torch.randn(2, 2, 3, sizes.image_size, sizes.image_size)
+        counts.clear()
+        teacher.decode(teacher.memory(teacher.encode_frames(images, odometry)), goals).square().mean().backward()
+        memory = student.init_memory(2)
+        for t, obs in enumerate(student.encode_frames(images, odometry).unbind(1)):
+            memory = student.update(memory, obs)
+        student.decode(memory, goals).square().mean().backward()
+        grads = {n: p.grad.clone() for m in (teacher, student) for n, p in m.named_parameters() if p.grad is not None}
+        return dict(counts), grads
+
+    original = {(ref.ViT, "features"), (ref.TransformerBlock, "forward"), (ref.Kinaema, "forward")}
+    saved = {(cls, name): getattr(cls, name) for cls, name in original}
+    try:
+        for cls, name in original:
+            setattr(cls, name, counting(cls, name))
+        plain_counts, plain = run("none")
+        vit, lbht = f"TransformerBlock:{ref.ModelSizes.from_config(cfg).embed_dim}", \
+            f"TransformerBlock:{ref.ModelSizes.from_config(cfg).teacher_dim}"
+        assert vit != lbht and {vit, lbht} <= plain_counts.keys(), plain_counts
+        for mode, again in (("encoder", {"ViT", vit}), ("full", {"ViT", vit, lbht, "Kinaema"})):
+            mode_counts, grads = run(mode)
+            for name, n in plain_counts.items():
+                assert (mode_counts[name] > n) == (name in again), (mode, name, n, mode_counts[name])
+            assert grads.keys() == plain.keys()
+            for n, g in plain.items():
+                assert torch.allclose(grads[n], g, rtol=1e-4, atol=1e-6), (mode, n)
+    finally:
+        for (cls, name), fn in saved.items():
+            setattr(cls, name, fn)
+
+
 def test_student_step():
     records = bench("student-step", "--batch-sizes", "1,2")
     mine = check(records, "student-step", {"variant", "graphed", "batch", "params", "weight_bytes", "hbm_limit_ms",
