@@ -35,8 +35,9 @@ struct TrainConfig {
   // Student training: each recurrent update one autograd node replaying CUDA graphs (forward, and
   // recompute + backward; models/student_update_graph.h). auto = on CUDA; on = also on CPU, where
   // the same node runs eagerly (tests); off = the model's own update. Recomputes the update in
-  // backward whatever activation_checkpointing says (as "full" does).
-  std::string graph_rollout = "auto";
+  // backward whatever activation_checkpointing says (as "full" does). Default off until its
+  // *_CUDA tests have run on a GPU (written in a session without one).
+  std::string graph_rollout = "off";
 
   template <class V>
   void visit(V& v) {
