@@ -19,6 +19,8 @@ namespace chimera::models {
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
+namespace {
+
 // The memory F and G run on with bf16 weights: a copy of `memory` whose matmul weights (Linear and
 // GRUCell weights: autocast casts them to bf16 at every use anyway) are bf16 and whose other
 // parameters (norms, biases, slot embeddings, M_0: used at fp32 by autocast) stay fp32. Under
@@ -49,6 +51,8 @@ std::shared_ptr<StudentMemoryImpl> bf16_weight_copy(const StudentMemoryOptions& 
   }
   return copy;
 }
+
+}  // namespace
 
 struct TrainingUpdateGraph::State : torch::CustomClassHolder {
   std::shared_ptr<StudentMemoryImpl> source;  // the model's memory (fp32 master weights)
