@@ -33,11 +33,15 @@ std::vector<int64_t> detach_points(const std::vector<int64_t>& ends, int64_t bpt
 
 }  // namespace
 
+bool graph_rollout_enabled(const config::Config& config, const torch::Device& device) {
+  const std::string& mode = config.train.graph_rollout;
+  return mode == "on" || (mode == "auto" && device.is_cuda());
+}
+
 std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Config& config,
                                                                const models::StudentModel& student,
                                                                const torch::Device& device) {
-  const std::string& mode = config.train.graph_rollout;
-  if (mode == "off" || (mode == "auto" && !device.is_cuda())) return nullptr;
+  if (!graph_rollout_enabled(config, device)) return nullptr;
   return std::make_shared<models::TrainingRollout>(student, device, config.train.bf16);
 }
 

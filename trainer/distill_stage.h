@@ -41,7 +41,9 @@ struct DistillStepContext {
   std::shared_ptr<models::TrainingRollout> rollout;
 };
 
-// train.graph_rollout for `device`: auto = CUDA only, on = also CPU (eager), off = none (null).
+// train.graph_rollout for `device`: auto = CUDA only, on = also CPU (eager), off = none.
+bool graph_rollout_enabled(const config::Config& config, const torch::Device& device);
+// The rollout graph_rollout_enabled asks for, else null.
 std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Config& config,
                                                                const models::StudentModel& student,
                                                                const torch::Device& device);

@@ -61,7 +61,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                          .set("params", models::count_parameters(*student))
                          .set("activation_checkpointing", args.config.train.activation_checkpointing)
                          .set("recompute_chunk", args.config.train.recompute_chunk)
-                         .set("graph_rollout", trainer::make_training_rollout(args.config, student, device) != nullptr);
+                         .set("graph_rollout", trainer::graph_rollout_enabled(args.config, device));
       const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
       record.set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
           .set("sdpa_kernel_memory", sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots,
