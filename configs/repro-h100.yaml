@@ -3,9 +3,9 @@
 # Every checkpoint (weights + AdamW state + RNG) stays under 16 MB so it can move between
 # machines: ~1.2M teacher parameters, ~0.9M student parameters.
 # Ratios kept from the paper: teacher deeper than the student (4 vs 2 layers), teacher
-# trained on longer sequences (T ~ U[50, 400]) than the student (T ~ U[50, 200]),
-# B = 20 bottleneck tokens = 20 memory slots, N = 4 segments, lambda = 0.001, cache
-# stride 5, test sequences 4x the student's longest (800), test-shift motion
+# trained on longer sequences (T ~ U[25, 400] after its length curriculum) than the student
+# (T ~ U[50, 200]), B = 20 bottleneck tokens = 20 memory slots, N = 4 segments,
+# lambda = 0.001, cache stride 5, test sequences 4x the student's longest (800), test-shift motion
 # (25 cm / 10 deg) on held-out test scenes, batch 32.
 data:
   train: datasets/repro/train.h5
@@ -43,7 +43,7 @@ model:
     head_hidden: 64
     mim_blocks: 1
 train:
-  min_len: 50
+  min_len: 25           # scripts/repro.sh holds T = 25 first, then ramps to 400 (length_hold/ramp_steps)
   max_len: 400
   batch_size: 32
   epochs: 100           # scripts/repro.sh sets train.steps from a timed calibration

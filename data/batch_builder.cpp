@@ -46,9 +46,12 @@ std::vector<int64_t> BatchBuilder::query_steps(int64_t T) const {
 
 int64_t BatchBuilder::longest_at(int64_t batch_index) const {
   const int64_t ramp = options_.length_ramp_batches;
-  if (ramp <= 0 || batch_index + 1 >= ramp) return options_.max_len;
+  if (ramp <= 0) return options_.max_len;
+  const int64_t into_ramp = batch_index + 1 - options_.length_hold_batches;  // <= 0: still holding
+  if (into_ramp <= 0) return options_.min_len;
+  if (into_ramp >= ramp) return options_.max_len;
   const int64_t span = options_.max_len - options_.min_len;
-  return options_.min_len + (span * (batch_index + 1) + ramp - 1) / ramp;
+  return options_.min_len + (span * into_ramp + ramp - 1) / ramp;
 }
 
 Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, int64_t batch_index) const {

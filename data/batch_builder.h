@@ -4,8 +4,9 @@
 //
 // Sequence: T ~ U[min_len, max_len], clamped to the shortest episode of the
 // batch; each sample's window start ~ U[0, length − T] (0 if !random_window).
-// Length curriculum (length_ramp_batches = R > 0): batch k draws T ~ U[min_len, m_k] with
-// m_k = min_len + ceil((max_len − min_len)·min(1, (k + 1)/R)), short sequences first.
+// Length curriculum (length_ramp_batches = R > 0): batch k draws T ~ U[min_len, m_k], short
+// sequences first: m_k = min_len for the first H = length_hold_batches batches, then
+// m_k = min_len + ceil((max_len − min_len)·min(1, (k + 1 − H)/R)).
 // Query steps: with `segments` = N, the ends e_n = ceil(n·T/N) − 1, n = 1..N
 // (N = 1: the end of the sequence, the teacher's case).
 // Queries at step s, for a window starting at episode step w:
@@ -34,6 +35,7 @@ struct BatchOptions {
   int64_t min_len = 50, max_len = 200;
   std::vector<int64_t> lengths;  // if not empty, T is drawn uniformly from these instead (a segment plan)
   int64_t length_ramp_batches = 0;  // > 0: the curriculum above (with min_len/max_len, not lengths)
+  int64_t length_hold_batches = 0;  // the curriculum's batches at T = min_len before its ramp
   int64_t segments = 1;
   int64_t observed_queries = -1;
   int64_t alt_queries = -1;

@@ -8,6 +8,10 @@
 # calibrate times a few steps of the teacher and of the student (side by side, as they run
 # later) and writes ROOT/steps.env: the step counts that fit REPRO_TEACHER_S / REPRO_STUDENT_S
 # seconds. Later stages read it, so every chunk of a run uses the same schedule.
+# The teacher learns on short sequences first (docs/results/2026-12-18-cpu-teacher-checks §5):
+# it holds T = train.min_len for REPRO_TEACHER_HOLD of its steps (default 0.3), then ramps the
+# longest T to train.max_len over the next REPRO_TEACHER_RAMP (default 0.4); calibrate writes
+# both as step counts beside the step totals.
 # Env: CHIMERA (binary, default build/chimera), REPRO_CONFIG (default configs/repro-h100.yaml),
 # REPRO_ROOT (default runs/repro, must match the config's out paths), REPRO_OVERRIDES (extra
 # key=value overrides for every stage, e.g. for a CPU smoke run).
@@ -19,11 +23,11 @@ root=${REPRO_ROOT:-runs/repro}
 read -ra extra <<<"${REPRO_OVERRIDES:-}"
 mkdir -p "$root/logs"
 
-steps_override() {  # train.steps from calibrate's steps.env (0, the epochs, without one)
-  local var=$1
+from_steps_env() {  # KEY VAR: KEY=VAR from calibrate's steps.env (0 without one: epochs, no curriculum)
+  local key=$1 var=$2
   # shellcheck disable=SC1091  # written by the calibrate stage
   [ -f "$root/steps.env" ] && source "$root/steps.env"
-  echo "train.steps=${!var:-0}"
+  echo "$key=${!var:-0}"
 }
 
 run_logged() {  # NAME CMD...: one stage, its output in ROOT/logs/NAME.log, its exit code kept
@@ -56,17 +60,19 @@ stage() {
     calibrate) calibrate ;;
     teacher)
       run_logged teacher "$chimera" train-teacher --config "$config" "${extra[@]}" "${data_keys[@]}" \
-        checkpoint.resume=auto "train.out=$root/teacher" "$(steps_override TEACHER_STEPS)" ;;
+        checkpoint.resume=auto "train.out=$root/teacher" "$(from_steps_env train.steps TEACHER_STEPS)" \
+        "$(from_steps_env train.length_hold_steps TEACHER_HOLD_STEPS)" \
+        "$(from_steps_env train.length_ramp_steps TEACHER_RAMP_STEPS)" ;;
     cache)
       run_logged cache "$chimera" build-cache --config "$config" "${extra[@]}" "${data_keys[@]}" \
         "distill.teacher_checkpoint=$root/teacher" "cache.out=$root/cache" ;;
     chimera)
       run_logged chimera "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" \
         checkpoint.resume=auto "distill.teacher_checkpoint=$root/teacher" "distill.cache=$root/cache" \
-        "distill.out=$root/chimera" "$(steps_override STUDENT_STEPS)" ;;
+        "distill.out=$root/chimera" "$(from_steps_env train.steps STUDENT_STEPS)" ;;
     kinaema)
       run_logged kinaema "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" \
-        checkpoint.resume=auto distill.weight=0 "distill.out=$root/kinaema" "$(steps_override STUDENT_STEPS)" ;;
+        checkpoint.resume=auto distill.weight=0 "distill.out=$root/kinaema" "$(from_steps_env train.steps STUDENT_STEPS)" ;;
     eval)
       run_logged eval "$chimera" eval --config "$config" "${extra[@]}" "${data_keys[@]}" eval.split=test \
         "eval.out=$root/eval" "eval.checkpoints=[$root/teacher,$root/chimera,$root/kinaema]" ;;
@@ -98,8 +104,11 @@ calibrate() {  # time the teacher and the student side by side; write ROOT/steps
   teacher_rate=$(seq_per_s "$root/logs/calibrate-teacher.log")
   student_rate=$(seq_per_s "$root/logs/calibrate-student.log")
   awk -v b="$batch" -v tr="$teacher_rate" -v sr="$student_rate" -v ts="${REPRO_TEACHER_S:-300}" \
-    -v ss="${REPRO_STUDENT_S:-300}" 'BEGIN {
-      printf "TEACHER_STEPS=%d\nSTUDENT_STEPS=%d\n", tr * ts / b, sr * ss / b
+    -v ss="${REPRO_STUDENT_S:-300}" -v hold="${REPRO_TEACHER_HOLD:-0.3}" -v ramp="${REPRO_TEACHER_RAMP:-0.4}" 'BEGIN {
+      teacher = int(tr * ts / b)
+      printf "TEACHER_STEPS=%d\nSTUDENT_STEPS=%d\n", teacher, sr * ss / b
+      # a ramp of 0 steps would switch the curriculum off: at least 1
+      printf "TEACHER_HOLD_STEPS=%d\nTEACHER_RAMP_STEPS=%d\n", teacher * hold, (teacher * ramp < 1 ? 1 : teacher * ramp)
       printf "# measured: teacher %.1f seq/s, student %.1f seq/s at batch %d\n", tr, sr, b }' >"$root/steps.env"
   rm -rf -- "$scratch"
   cat "$root/steps.env"

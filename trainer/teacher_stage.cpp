@@ -27,6 +27,7 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   batch_options.min_len = config.train.min_len;
   batch_options.max_len = config.train.max_len;
   batch_options.length_ramp_batches = config.train.length_ramp_steps;
+  batch_options.length_hold_batches = config.train.length_hold_steps;
   batch_options.segments = 1;  // queries at the end of the prefix
   batch_options.observed_queries = config.train.queries / 2;
   batch_options.alt_queries = config.train.queries - config.train.queries / 2;

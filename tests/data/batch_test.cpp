@@ -203,7 +203,8 @@ TEST_F(BatchTest, LoaderIsDeterministicAndResumes) {
   }
 }
 
-// Length curriculum: batch k draws T <= m_k = min_len + ceil((max_len - min_len)(k + 1)/R).
+// Length curriculum: batch k draws T <= m_k = min_len + ceil((max_len - min_len)(k + 1)/R),
+// or, held at min_len for the first H batches, (k + 1 - H) in place of (k + 1).
 // The loader numbers batches across epochs (5 episodes, batch 1: 5 per epoch), so the ramp
 // runs on through epoch boundaries, ends at max_len after R batches, and a resumed loader
 // continues it where it stopped.
@@ -220,6 +221,15 @@ TEST_F(BatchTest, LengthCurriculumStartsShortAndReachesMaxLen) {
   bo.length_ramp_batches = 0;
   EXPECT_EQ(BatchBuilder(dataset_, bo).longest_at(0), 24);  // off
   bo.length_ramp_batches = 10;
+  // Held at min_len for H = 5 batches, then the same ramp, 5 batches later.
+  bo.length_hold_batches = 5;
+  const BatchBuilder held(dataset_, bo);
+  EXPECT_EQ(held.longest_at(0), 4);
+  EXPECT_EQ(held.longest_at(4), 4);
+  EXPECT_EQ(held.longest_at(5), 6);
+  EXPECT_EQ(held.longest_at(9), 14);
+  EXPECT_EQ(held.longest_at(14), 24);
+  bo.length_hold_batches = 0;
 
   const SamplerOptions so = sampler(1, 5);
   LoaderOptions lo;

@@ -243,14 +243,18 @@ def test_scaling_dp_two_ranks_under_mpirun():
 
 def test_a_case_failing_part_way_prints_what_it_measured_and_the_error(tmp_path):
     """The reference runs after our measurement: with a missing interpreter the case fails there,
-    and our records still come out before the one-line error and the non-zero exit."""
-    env = dict(os.environ, CHIMERA_PYTHON=str(tmp_path / "no-such-python"))
+    and our records still come out before the one-line error and the non-zero exit. The
+    reference's scratch files (resolved config, log) are removed even so."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    env = dict(os.environ, CHIMERA_PYTHON=str(tmp_path / "no-such-python"), TMPDIR=str(scratch))
     r = run_chimera("bench", "teacher-train", *COMMON, "--batch-sizes", "2", "--lengths", "4", "--queries", "2",
                     "--reference", env=env, timeout=300)
     assert r.returncode != 0
     assert "no-such-python" in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
     (record,) = json.loads(r.stdout)
     assert record["case"] == "teacher-train" and record["median_ms"] > 0
+    assert list(scratch.iterdir()) == []
 
 
 def test_reference_refuses_other_cases():

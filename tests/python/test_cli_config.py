@@ -62,6 +62,7 @@ def test_overrides_apply_in_order(chimera, configs):
         (["eval.seq_lens=3"], ["eval.seq_lens", "list"]),
         (["model.student=3"], ["model.student", "mapping"]),
         (["distill.segments=60"], ["distill.segments", "distill.min_len"]),
+        (["train.length_hold_steps=100"], ["train.length_hold_steps", "train.length_ramp_steps > 0"]),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(chimera, tmp_path, args, expected):

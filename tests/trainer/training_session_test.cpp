@@ -22,13 +22,21 @@ namespace chimera::trainer {
 namespace {
 namespace fs = std::filesystem;  // paths only: see checkpoints/durable_file.h
 
-fs::path run_dir(const std::string& name) {
-  const char* tmp = std::getenv("TMPDIR");
-  const fs::path dir = fs::path(tmp && *tmp ? tmp : "/tmp") /
-                       ("chimera_training_session_" + std::to_string(::getpid()) + "_" + name);
-  checkpoints::durable::remove_tree(dir);
-  return dir;
-}
+// A run's output folder under the temp dir, empty at the start and removed when the run ends
+// (returned or thrown).
+struct RunDir {
+  fs::path path;
+  explicit RunDir(const std::string& name) {
+    const char* tmp = std::getenv("TMPDIR");
+    path = fs::path(tmp && *tmp ? tmp : "/tmp") /
+           ("chimera_training_session_" + std::to_string(::getpid()) + "_" + name);
+    checkpoints::durable::remove_tree(path);
+  }
+  ~RunDir() {
+    std::error_code ec;
+    checkpoints::durable::remove_tree(path, ec);
+  }
+};
 
 struct RunResult {
   torch::Tensor weight, bias;
@@ -48,7 +56,8 @@ RunResult train(const std::string& name, int64_t steps, const std::set<int64_t>&
   model->to(on);
   const auto x = torch::tensor({{1.0f, 2.0f}, {-1.0f, 0.5f}, {0.0f, -3.0f}}).to(on);
   const auto y = torch::tensor({{1.0f}, {0.0f}, {2.0f}}).to(on);
-  TrainingSession session(config, {"teacher", run_dir(name), /*train_episodes=*/3, /*epochs=*/1, steps}, *model,
+  const RunDir dir(name);
+  TrainingSession session(config, {"teacher", dir.path, /*train_episodes=*/3, /*epochs=*/1, steps}, *model,
                           "teacher");
   RunResult result;
   session.run([&](int64_t step) {

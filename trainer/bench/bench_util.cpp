@@ -225,6 +225,14 @@ std::string temp_path(const std::string& stem) {
   return dir + "/chimera-bench-" + std::to_string(::getpid()) + "-" + stem;
 }
 
+// Removes the reference's scratch files however run_reference leaves (a failed spawn included).
+struct ScratchFiles {
+  std::vector<std::string> paths;
+  ~ScratchFiles() {
+    for (const auto& p : paths) ::unlink(p.c_str());
+  }
+};
+
 std::string read_file(const std::string& path) {
   std::ifstream in(path);
   std::stringstream ss;
@@ -263,6 +271,7 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
   const std::string script = std::string(CHIMERA_SOURCE_DIR) + "/bench/reference/bench_reference.py";
   const std::string config_path = temp_path("config.yaml"), out_path = temp_path("reference.json"),
                     log_path = temp_path("reference.log");
+  const ScratchFiles scratch{{config_path, out_path, log_path}};
   {
     std::ofstream out(config_path, std::ios::trunc);
     out << config::to_yaml(args.config);
@@ -304,10 +313,7 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
     if (errno != EINTR) throw std::runtime_error(script + ": waitpid failed: " + std::strerror(errno));
   }
   const std::string log = read_file(log_path);
-  ::unlink(log_path.c_str());
-  ::unlink(config_path.c_str());
   if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0)) {
-    ::unlink(out_path.c_str());
     throw std::runtime_error(script + " failed (status " + std::to_string(status) + "): " + last_line(log) + "\n" +
                              tail(log));
   }
@@ -315,10 +321,8 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
   try {
     parsed = nlohmann::json::parse(read_file(out_path));
   } catch (const std::exception& e) {
-    ::unlink(out_path.c_str());
     throw std::runtime_error(out_path + ": the reference wrote no valid JSON (" + e.what() + "):\n" + tail(log));
   }
-  ::unlink(out_path.c_str());
 
   std::vector<Record> theirs;
   for (const auto& item : parsed) {

@@ -19,6 +19,10 @@ struct TrainConfig {
   // small sizes the teacher learns to match views and compose odometry on short sequences first
   // (docs/results/2026-12-18-cpu-teacher-checks).
   int64_t length_ramp_steps = 0;
+  // Steps at T = min_len before that ramp starts: the skill is learnt on short sequences, then
+  // carried to long ones (a T = 25 teacher ramped to 100 beats the prior on new scenes where a
+  // ramp from the first step did not: docs/results/2026-12-18-cpu-teacher-checks §5).
+  int64_t length_hold_steps = 0;
   int64_t batch_size = 32;  // global, split over ranks
   int64_t epochs = 600;
   int64_t steps = 0;  // > 0 overrides epochs
@@ -50,6 +54,8 @@ struct TrainConfig {
     v.field("max_len", max_len, "longest training sequence T");
     v.field("length_ramp_steps", length_ramp_steps,
             "curriculum: the longest T grows from min_len to max_len over this many steps (0 = off)");
+    v.field("length_hold_steps", length_hold_steps,
+            "curriculum: steps at T = min_len before the length ramp starts (needs length_ramp_steps)");
     v.field("batch_size", batch_size, "global batch (split over ranks)");
     v.field("epochs", epochs, "training epochs");
     v.field("steps", steps, "optimizer steps (> 0 overrides epochs)");
@@ -75,6 +81,9 @@ struct TrainConfig {
     c.positive("min_len", min_len);
     c.require(max_len >= min_len, "max_len", "must be >= train.min_len", max_len);
     c.non_negative("length_ramp_steps", length_ramp_steps);
+    c.non_negative("length_hold_steps", length_hold_steps);
+    c.require(length_hold_steps == 0 || length_ramp_steps > 0, "length_hold_steps",
+              "needs train.length_ramp_steps > 0 (it delays that ramp)", length_hold_steps);
     c.positive("batch_size", batch_size);
     c.positive("epochs", epochs);
     c.non_negative("steps", steps);

@@ -1,0 +1,65 @@
+"""scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
+calibrate -> teacher (length curriculum from calibrate's step counts) -> cache -> Chimera and
+Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead of
+retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
+import json
+import os
+import re
+import subprocess
+
+import yaml
+
+from conftest import CHIMERA_BIN, SOURCE_DIR
+
+SCRIPT = str(SOURCE_DIR / "scripts" / "repro.sh")
+# Small enough for seconds: 6 training and 6 test episodes of 48 steps, eval at T = 16 and 48.
+OVERRIDES = ("data.episodes=6 data.episode_length=48 data.alt_per_episode=12 train.min_len=8 train.max_len=32 "
+             "distill.min_len=16 distill.max_len=32 train.batch_size=4 train.max_minutes=0 eval.seq_lens=[16,48] "
+             "monitoring.enabled=false")
+
+
+def repro(root, *stages):
+    env = dict(os.environ, CHIMERA=str(CHIMERA_BIN), REPRO_CONFIG=str(SOURCE_DIR / "configs" / "tiny.yaml"),
+               REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6", REPRO_TEACHER_S="3",
+               REPRO_STUDENT_S="2")
+    return subprocess.run(["bash", SCRIPT, *stages], env=env, capture_output=True, text=True, timeout=900)
+
+
+def steps_env(root):
+    return dict(re.findall(r"^(\w+)=(\d+)$", (root / "steps.env").read_text(), re.M))
+
+
+def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
+    root = tmp_path / "repro"
+    r = repro(root, "data", "calibrate", "teacher", "cache", "chimera+kinaema", "eval", "pack", tmp_path / "packed")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+
+    steps = {k: int(v) for k, v in steps_env(root).items()}
+    assert steps["TEACHER_STEPS"] > 0 and steps["STUDENT_STEPS"] > 0, steps
+    # The curriculum fractions (0.3 hold, 0.4 ramp) of the calibrated teacher steps.
+    assert steps["TEACHER_HOLD_STEPS"] == int(steps["TEACHER_STEPS"] * 0.3), steps
+    assert steps["TEACHER_RAMP_STEPS"] == max(1, int(steps["TEACHER_STEPS"] * 0.4)), steps
+    teacher_config = yaml.safe_load((root / "teacher" / "config.yaml").read_text())["train"]
+    assert teacher_config["steps"] == steps["TEACHER_STEPS"]
+    assert teacher_config["length_hold_steps"] == steps["TEACHER_HOLD_STEPS"]
+    assert teacher_config["length_ramp_steps"] == steps["TEACHER_RAMP_STEPS"]
+    kinaema_config = yaml.safe_load((root / "kinaema" / "config.yaml").read_text())
+    assert kinaema_config["distill"]["weight"] == 0 and kinaema_config["train"]["steps"] == steps["STUDENT_STEPS"]
+
+    results = json.loads((root / "eval" / "results.json").read_text())
+    models = results["models"]
+    assert len(models) == 3, [m.get("name") for m in models]
+    for model in models:
+        assert [row["seq_len"] for row in model["table"]] == [16, 48], model["table"]
+    assert (root / "eval" / "report.md").read_text().count("|") > 10
+
+    # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
+    # teacher is already at its last step and trains no further.
+    for run in ("teacher", "chimera", "kinaema", "meta"):
+        tar = tmp_path / "packed" / f"repro-{run}.tar"
+        assert 0 < tar.stat().st_size < 16 * 2**20, tar
+    fresh = tmp_path / "fresh"
+    r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    log = (fresh / "logs" / "teacher.log").read_text()
+    assert f"resumed from {fresh}/teacher/checkpoints/step-{steps['TEACHER_STEPS']:06d}" in log, log[-2000:]
