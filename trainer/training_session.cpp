@@ -9,6 +9,7 @@
 #include "launch/signals.h"
 #include "launch/world.h"
 #include "monitoring/monitor.h"
+#include "trainer/config/config_diff.h"
 #include "trainer/fused_adamw.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/host_readback.h"
@@ -30,6 +31,23 @@ checkpoints::Collective collective_over(launch::CommunicatorPtr comm) {
     };
   }
   return collective;
+}
+
+// "; config changed since that checkpoint: train.batch_size 16 -> 8, ..." ("" when nothing did):
+// a resume with other settings is allowed (a curriculum's next phase, a longer run), but said.
+// checkpoint.resume is left out, it differs on every first resume.
+std::string resumed_config_note(const config::Config& stored, const config::Config& now) {
+  constexpr size_t kShown = 12;
+  std::string note;
+  size_t shown = 0, changed = 0;
+  for (const auto& change : config::changed_keys(stored, now)) {
+    if (change.key == "checkpoint.resume") continue;
+    if (++changed > kShown) continue;
+    note += (shown++ ? ", " : "; config changed since that checkpoint: ") + change.key + " " + change.before +
+            " -> " + change.after;
+  }
+  if (changed > kShown) note += " and " + std::to_string(changed - kShown) + " more";
+  return note;
 }
 
 double seconds_since(std::chrono::steady_clock::time_point start) {
@@ -104,10 +122,9 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   auto checkpoint = checkpoints::CheckpointStore::resume(setup_.run_dir, config_.checkpoint.resume);
   if (!checkpoint) return std::nullopt;
   checkpoint->require_world_size(world_size());
+  const auto stored = config::parse_config(checkpoint->config(), checkpoint->dir().string() + "/manifest.yaml config");
   if (module_name_ == "student") {
     // Another memory kind would only fail on parameter names below: say what is wrong.
-    const auto stored =
-        config::parse_config(checkpoint->config(), checkpoint->dir().string() + "/manifest.yaml config");
     if (stored.model.student.kind != config_.model.student.kind) {
       throw std::invalid_argument(checkpoint->dir().string() +
                                   ": holds a student with model.student.kind=" + stored.model.student.kind +
@@ -121,7 +138,7 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   start_step_ = checkpoint->step();
   if (is_rank0()) {
     std::cout << "[" << setup_.stage << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
-              << "\n";
+              << resumed_config_note(stored, config_) << "\n";
   }
   return checkpoint;
 }

@@ -174,6 +174,7 @@ def test_stopped_and_resumed_run_equals_uninterrupted(work, how, ranks):
         assert process.returncode == -signal.SIGKILL
     resumed = train(work, "train-teacher", *common, f"train.out={cut}", "checkpoint.resume=auto", ranks=ranks)
     assert "resumed from" in resumed.stdout
+    assert "config changed" not in resumed.stdout, resumed.stdout  # same settings: nothing to report
     diff = max_abs_diff(work, full, cut)
     assert diff == 0.0 if ranks == 1 else diff <= 1e-6
 
@@ -260,6 +261,17 @@ def test_max_minutes_checkpoints_and_exits_with_the_requeue_code(work):
     info = run_chimera("checkpoint", "info", "runs/max-minutes", "--json", cwd=work)
     assert info.returncode == 0, info.stderr
     assert json.loads(info.stdout)["step"] == 1  # stopped (and saved) after its first step
+
+
+def test_a_resume_with_other_settings_says_which_changed(work, teacher):
+    """Resuming with other settings is allowed (a curriculum's next phase, a longer run), and
+    the resume line names every changed key with its old and new value."""
+    shutil.copytree(work / teacher, work / "runs/teacher-resumed")
+    resumed = train(work, "train-teacher", "train.steps=6", "train.max_len=24", "checkpoint.resume=auto",
+                    "train.out=runs/teacher-resumed")
+    line = next(line for line in resumed.stdout.splitlines() if "resumed from" in line)
+    assert line.endswith("at step 4; config changed since that checkpoint: train.max_len 32 -> 24, "
+                         "train.steps 4 -> 6, train.out runs/teacher -> runs/teacher-resumed"), line
 
 
 def test_distillation_leaves_the_teacher_untouched(work, teacher):

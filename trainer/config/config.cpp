@@ -1,4 +1,5 @@
 #include "trainer/config/config.h"
+#include "trainer/config/config_diff.h"
 
 #include <yaml-cpp/yaml.h>
 
@@ -184,6 +185,32 @@ class YamlWriter {
   YAML::Emitter& out_;
 };
 
+// Every leaf as (dotted key, its YAML text), in declaration order: what changed_keys compares.
+class LeafTexts {
+ public:
+  template <class T>
+  void field(const char* name, const T& value, const char*) {
+    YAML::Emitter out;
+    out << YAML::BeginMap;
+    YamlWriter(out).field(name, value, "");
+    out << YAML::EndMap;
+    std::string text = out.c_str();
+    text = text.substr(text.find(':') + 1);  // "name: value" -> the value
+    leaves.emplace_back(join_path(prefix_, name), text.substr(text.find_first_not_of(' ')));
+  }
+  template <class S>
+  void section(const char* name, S& sub) {
+    const std::string saved = prefix_;
+    prefix_ = join_path(prefix_, name);
+    sub.visit(*this);
+    prefix_ = saved;
+  }
+  std::vector<std::pair<std::string, std::string>> leaves;
+
+ private:
+  std::string prefix_;
+};
+
 class KeyLister {
  public:
   template <class T>
@@ -279,6 +306,19 @@ std::string to_yaml(const Config& config) {
   const_cast<Config&>(config).visit(writer);  // the writer only reads
   out << YAML::EndMap;
   return std::string(out.c_str()) + "\n";
+}
+
+std::vector<ConfigChange> changed_keys(const Config& before, const Config& after) {
+  LeafTexts a, b;
+  const_cast<Config&>(before).visit(a);  // the visitor only reads
+  const_cast<Config&>(after).visit(b);
+  std::vector<ConfigChange> changes;
+  for (size_t i = 0; i < a.leaves.size(); ++i) {
+    if (a.leaves[i].second != b.leaves[i].second) {
+      changes.push_back({a.leaves[i].first, a.leaves[i].second, b.leaves[i].second});
+    }
+  }
+  return changes;
 }
 
 std::vector<KeyInfo> list_keys() {
