@@ -185,8 +185,28 @@ class YamlWriter {
   YAML::Emitter& out_;
 };
 
+// Visits sections keeping the dotted path of the current one; Derived adds field(), which
+// names a leaf with key(name).
+template <class Derived>
+class DottedVisitor {
+ public:
+  template <class S>
+  void section(const char* name, S& sub) {
+    const std::string saved = prefix_;
+    prefix_ = join_path(prefix_, name);
+    sub.visit(static_cast<Derived&>(*this));
+    prefix_ = saved;
+  }
+
+ protected:
+  std::string key(const char* name) const { return join_path(prefix_, name); }
+
+ private:
+  std::string prefix_;
+};
+
 // Every leaf as (dotted key, its YAML text), in declaration order: what changed_keys compares.
-class LeafTexts {
+class LeafTexts : public DottedVisitor<LeafTexts> {
  public:
   template <class T>
   void field(const char* name, const T& value, const char*) {
@@ -196,38 +216,18 @@ class LeafTexts {
     out << YAML::EndMap;
     std::string text = out.c_str();
     text = text.substr(text.find(':') + 1);  // "name: value" -> the value
-    leaves.emplace_back(join_path(prefix_, name), text.substr(text.find_first_not_of(' ')));
-  }
-  template <class S>
-  void section(const char* name, S& sub) {
-    const std::string saved = prefix_;
-    prefix_ = join_path(prefix_, name);
-    sub.visit(*this);
-    prefix_ = saved;
+    leaves.emplace_back(key(name), text.substr(text.find_first_not_of(' ')));
   }
   std::vector<std::pair<std::string, std::string>> leaves;
-
- private:
-  std::string prefix_;
 };
 
-class KeyLister {
+class KeyLister : public DottedVisitor<KeyLister> {
  public:
   template <class T>
   void field(const char* name, const T&, const char* help) {
-    keys.push_back({join_path(prefix_, name), TypeName<T>::value, help});
-  }
-  template <class S>
-  void section(const char* name, S& sub) {
-    const std::string saved = prefix_;
-    prefix_ = join_path(prefix_, name);
-    sub.visit(*this);
-    prefix_ = saved;
+    keys.push_back({key(name), TypeName<T>::value, help});
   }
   std::vector<KeyInfo> keys;
-
- private:
-  std::string prefix_;
 };
 
 void read_document(Config& config, const YAML::Node& root, const std::string& source) {
