@@ -39,11 +39,10 @@ checkpoints::Collective collective_over(launch::CommunicatorPtr comm) {
 std::string resumed_config_note(const config::Config& stored, const config::Config& now) {
   constexpr size_t kShown = 12;
   std::string note;
-  size_t shown = 0, changed = 0;
+  size_t changed = 0;
   for (const auto& change : config::changed_keys(stored, now)) {
-    if (change.key == "checkpoint.resume") continue;
-    if (++changed > kShown) continue;
-    note += (shown++ ? ", " : "; config changed since that checkpoint: ") + change.key + " " + change.before +
+    if (change.key == "checkpoint.resume" || ++changed > kShown) continue;
+    note += (changed == 1 ? "; config changed since that checkpoint: " : ", ") + change.key + " " + change.before +
             " -> " + change.after;
   }
   if (changed > kShown) note += " and " + std::to_string(changed - kShown) + " more";

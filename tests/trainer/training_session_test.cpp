@@ -5,38 +5,18 @@
 // in a row stop the run with the documented error.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <cstdlib>
-#include <filesystem>
 #include <set>
 #include <string>
 
-#include "checkpoints/durable_file.h"
+#include "../checkpoints/checkpoint_fixtures.h"
 #include "trainer/config/config.h"
 #include "trainer/host_readback.h"
 #include "trainer/training_session.h"
 
 namespace chimera::trainer {
 namespace {
-namespace fs = std::filesystem;  // paths only: see checkpoints/durable_file.h
-
-// A run's output folder under the temp dir, empty at the start and removed when the run ends
-// (returned or thrown).
-struct RunDir {
-  fs::path path;
-  explicit RunDir(const std::string& name) {
-    const char* tmp = std::getenv("TMPDIR");
-    path = fs::path(tmp && *tmp ? tmp : "/tmp") /
-           ("chimera_training_session_" + std::to_string(::getpid()) + "_" + name);
-    checkpoints::durable::remove_tree(path);
-  }
-  ~RunDir() {
-    std::error_code ec;
-    checkpoints::durable::remove_tree(path, ec);
-  }
-};
 
 struct RunResult {
   torch::Tensor weight, bias;
@@ -56,7 +36,7 @@ RunResult train(const std::string& name, int64_t steps, const std::set<int64_t>&
   model->to(on);
   const auto x = torch::tensor({{1.0f, 2.0f}, {-1.0f, 0.5f}, {0.0f, -3.0f}}).to(on);
   const auto y = torch::tensor({{1.0f}, {0.0f}, {2.0f}}).to(on);
-  const RunDir dir(name);
+  const checkpoints::testing::TempDir dir("training-session-" + name);  // removed when the run ends
   TrainingSession session(config, {"teacher", dir.path, /*train_episodes=*/3, /*epochs=*/1, steps}, *model,
                           "teacher");
   RunResult result;

@@ -147,14 +147,20 @@ class YamlWriter {
   template <class T>
   void field(const char* name, const T& value, const char*) {
     out_ << YAML::Key << name << YAML::Value;
+    emit_value(out_, value);
+  }
+
+  // One value as to_yaml writes it (lists in flow style, doubles that read back exactly).
+  template <class T>
+  static void emit_value(YAML::Emitter& out, const T& value) {
     if constexpr (std::is_same_v<T, std::vector<std::string>> || std::is_same_v<T, std::vector<int64_t>>) {
-      out_ << YAML::Flow << YAML::BeginSeq;
-      for (const auto& item : value) out_ << item;
-      out_ << YAML::EndSeq;
+      out << YAML::Flow << YAML::BeginSeq;
+      for (const auto& item : value) out << item;
+      out << YAML::EndSeq;
     } else if constexpr (std::is_same_v<T, double>) {
-      out_ << format_double(value);
+      out << format_double(value);
     } else {
-      out_ << value;
+      out << value;
     }
   }
 
@@ -211,12 +217,8 @@ class LeafTexts : public DottedVisitor<LeafTexts> {
   template <class T>
   void field(const char* name, const T& value, const char*) {
     YAML::Emitter out;
-    out << YAML::BeginMap;
-    YamlWriter(out).field(name, value, "");
-    out << YAML::EndMap;
-    std::string text = out.c_str();
-    text = text.substr(text.find(':') + 1);  // "name: value" -> the value
-    leaves.emplace_back(key(name), text.substr(text.find_first_not_of(' ')));
+    YamlWriter::emit_value(out, value);
+    leaves.emplace_back(key(name), out.c_str());
   }
   std::vector<std::pair<std::string, std::string>> leaves;
 };
