@@ -1,7 +1,7 @@
 """scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
-calibrate -> teacher (length curriculum from calibrate's step counts) -> cache -> Chimera and
-Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead of
-retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
+calibrate -> teacher (length curriculum from calibrate's step counts) -> cache -> Chimera at two
+lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
+of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
 import json
 import os
 import re
@@ -20,7 +20,7 @@ OVERRIDES = ("data.episodes=6 data.episode_length=48 data.alt_per_episode=12 tra
 
 def repro(root, *stages):
     env = dict(os.environ, CHIMERA=str(CHIMERA_BIN), REPRO_CONFIG=str(SOURCE_DIR / "configs" / "tiny.yaml"),
-               REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6", REPRO_TEACHER_S="3",
+               REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6", REPRO_CALIBRATE_STUDENTS="2", REPRO_TEACHER_S="3",
                REPRO_STUDENT_S="2")
     return subprocess.run(["bash", SCRIPT, *stages], env=env, capture_output=True, text=True, timeout=900)
 
@@ -31,7 +31,7 @@ def steps_env(root):
 
 def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
-    r = repro(root, "data", "calibrate", "teacher", "cache", "chimera+kinaema", "eval", "pack", tmp_path / "packed")
+    r = repro(root, "data", "calibrate", "teacher", "cache", "chimera+chimera@0.01+kinaema", "eval", "pack", tmp_path / "packed")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
 
     steps = {k: int(v) for k, v in steps_env(root).items()}
@@ -43,19 +43,26 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert teacher_config["steps"] == steps["TEACHER_STEPS"]
     assert teacher_config["length_hold_steps"] == steps["TEACHER_HOLD_STEPS"]
     assert teacher_config["length_ramp_steps"] == steps["TEACHER_RAMP_STEPS"]
+    # The slowest of the two calibration students set the student steps.
+    assert "slowest of 2 students" in (root / "steps.env").read_text()
     kinaema_config = yaml.safe_load((root / "kinaema" / "config.yaml").read_text())
     assert kinaema_config["distill"]["weight"] == 0 and kinaema_config["train"]["steps"] == steps["STUDENT_STEPS"]
+    swept = yaml.safe_load((root / "chimera-lambda-0.01" / "config.yaml").read_text())
+    assert swept["distill"]["weight"] == 0.01 and swept["train"]["steps"] == steps["STUDENT_STEPS"]
+    assert yaml.safe_load((root / "chimera" / "config.yaml").read_text())["distill"]["weight"] == 0.001
 
     results = json.loads((root / "eval" / "results.json").read_text())
     models = results["models"]
-    assert len(models) == 3, [m.get("name") for m in models]
+    # Both Chimera runs are evaluated, told apart by their folder.
+    assert [m["name"] for m in models] == ["LBHT (teacher)", "Chimera (ours) [chimera]",
+                                           "Chimera (ours) [chimera-lambda-0.01]", "Kinaema"], models
     for model in models:
         assert [row["seq_len"] for row in model["table"]] == [16, 48], model["table"]
     assert (root / "eval" / "report.md").read_text().count("|") > 10
 
     # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
     # teacher is already at its last step and trains no further.
-    for run in ("teacher", "chimera", "kinaema", "meta"):
+    for run in ("teacher", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
         tar = tmp_path / "packed" / f"repro-{run}.tar"
         assert 0 < tar.stat().st_size < 16 * 2**20, tar
     fresh = tmp_path / "fresh"

@@ -15,6 +15,7 @@
 #include "models/pose.h"
 #include "models/student_step_graph.h"
 #include "trainer/eval/memory_stability.h"
+#include "trainer/eval/model_names.h"
 #include "trainer/eval/predictions_h5.h"
 #include "trainer/eval/report.h"
 #include "trainer/grad_reducer.h"
@@ -216,6 +217,8 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
     loaded.push_back(load_model(path, device, config.train.bf16));
     names.push_back(loaded.back().result.name);
   }
+  names = unique_display_names(names, config.eval.checkpoints);
+  for (size_t i = 0; i < loaded.size(); ++i) loaded[i].result.name = names[i];
   if (config.eval.save_predictions) {
     // One file per rank (rank 0: predictions.h5), so ranks never share an HDF5 handle.
     const std::string name =
