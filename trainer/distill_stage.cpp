@@ -86,7 +86,8 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
       memory = ctx.rollout ? ctx.rollout->update(memory, prepared) : student->update_prepared(memory, prepared);
       if (next_end < ends.size() && t + 1 == ends[next_end]) {
         const data::QuerySet& q = batch.queries[next_end];
-        const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
+        // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
+        const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));
         const auto pose =
             student->decode(memory, data::normalize_on_device(q.images, device, q.valid)).to(torch::kFloat32);
         const auto rpe = rpe_scales[next_end] * models::rpe_loss(pose, target, q.valid.to(device, true));

@@ -32,8 +32,12 @@ data::LoaderOptions loader_options(const config::Config& config) {
   options.seed = static_cast<uint64_t>(config.train.seed);
   // Batches for a GPU are built into page-locked memory, so `.to(device, non_blocking=true)`
   // is a real asynchronous DMA that overlaps the host's next launches.
-  options.pin_memory = config.train.device != "cpu" && torch::cuda::is_available();
+  options.pin_memory = pin_host_memory(config);
   return options;
+}
+
+bool pin_host_memory(const config::Config& config) {
+  return config.train.device != "cpu" && torch::cuda::is_available();
 }
 
 data::SamplerOptions sampler_options(const config::Config& config, int64_t episodes, int rank, int world) {

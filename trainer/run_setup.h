@@ -21,6 +21,9 @@ void prepare_run_dir(const config::Config& config, const std::filesystem::path& 
 std::shared_ptr<data::EpisodeDataset> open_split(const config::Config& config, const std::string& split);
 
 data::LoaderOptions loader_options(const config::Config& config);
+// Whether host tensors bound for the training device go through page-locked memory: a CUDA
+// device is asked for and present.
+bool pin_host_memory(const config::Config& config);
 
 // Sampler of this rank over `episodes`, `global_batch` split over the world.
 data::SamplerOptions sampler_options(const config::Config& config, int64_t episodes, int rank, int world);

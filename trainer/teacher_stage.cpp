@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include "data/host_to_device.h"
 #include "data/image_norm.h"
 #include "models/losses.h"
 #include "trainer/autocast.h"
@@ -44,12 +45,14 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
         const auto images = data::normalize_on_device(batch.rgb, device);  // (B, T, 3, S, S)
         const auto odometry = batch.odometry.to(device, true);
         const auto goals = data::normalize_on_device(q.images, device, q.valid);  // (B, Q, 3, S, S)
-        const auto target = models::pack_pose12(q.translation, q.rotation).to(device, true);
+        // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
+        const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));
         const auto valid = q.valid.to(device, true);
         const int64_t patches = (goals.size(3) / patch) * (goals.size(4) / patch);
-        const auto mask = per_sample_patch_mask(batch.episodes, goals.size(1), patches,
-                                                config.model.decoder.mim_mask_ratio, config.train.seed, step)
-                              .to(device, true);
+        const auto mask = data::to_device_async(per_sample_patch_mask(batch.episodes, goals.size(1), patches,
+                                                                      config.model.decoder.mim_mask_ratio,
+                                                                      config.train.seed, step),
+                                                device);
         // Each rank's share of the global mean over valid queries (ranks may have different counts).
         const double rpe_scale = global_mean_scale(q.valid, session.communicator());
 

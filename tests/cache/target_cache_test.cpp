@@ -133,6 +133,28 @@ TEST(TargetPrefetcher, ServesTheRequestedBatchFromTheBackgroundRead) {
   EXPECT_THROW(prefetcher.take({0}, {3}), CacheError);
 }
 
+// Pinned reads (a CUDA distiller's): the same values, in page-locked memory, from the
+// synchronous path and from the background read alike.
+TEST(TargetPrefetcher, PinnedReadsLandInPageLockedMemory_CUDA) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  TempDir tmp;
+  FakeCache().write(tmp.path());
+  TargetCache cache(tmp.path());
+  const std::vector<int64_t> episodes = {1, 4}, ends = {4, 8, 12, 16};
+  const auto plain = cache.read(episodes, ends);
+  EXPECT_FALSE(plain.is_pinned());
+  const auto pinned = cache.read(episodes, ends, /*pinned=*/true);
+  EXPECT_TRUE(pinned.is_pinned());
+  EXPECT_TRUE(torch::equal(pinned, plain));
+  TargetPrefetcher prefetcher(cache, /*pin=*/true);
+  prefetcher.request(episodes, ends);
+  const auto background = prefetcher.take(episodes, ends);
+  EXPECT_TRUE(background.is_pinned());
+  EXPECT_TRUE(torch::equal(background.to(torch::kCUDA, true).cpu(), plain));
+  const auto synchronous = prefetcher.take({5}, ends);  // not the pending request: read now
+  EXPECT_TRUE(synchronous.is_pinned());
+}
+
 class Verify : public ::testing::Test {
  protected:
   void SetUp() override { FakeCache().write(tmp_.path()); }

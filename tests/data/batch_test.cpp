@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "data/batch_loader.h"
+#include "data/host_to_device.h"
 #include "data/image_norm.h"
 #include "models/pose.h"
 #include "test_util.h"
@@ -65,6 +66,14 @@ torch::Tensor old_query_images(const QuerySet& q) {
     for (int64_t k = 0; k < q.images.size(1); ++k)
       if (q.valid[b][k].item<bool>()) out[b][k].copy_(old_host_normalize(q.images[b][k]));
   return out;
+}
+
+// For a CPU run the host tensor is used as it is: no copy, no pinning (which needs CUDA).
+TEST(ToDeviceAsync, OnTheCpuIsTheTensorItself) {
+  const auto mask = torch::rand({4, 2, 16}) > 0.5;
+  const auto same = to_device_async(mask, torch::kCPU);
+  EXPECT_EQ(same.data_ptr(), mask.data_ptr());
+  EXPECT_FALSE(same.is_pinned());
 }
 
 TEST(ImageNorm, RoundTripAndValues) {
@@ -286,8 +295,9 @@ TEST_F(BatchTest, LoaderBatchNormalizedOnDeviceEqualsTheOldFloatPath) {
       // Observed queries are the (normalized) window frames, as before.
       for (int64_t s = 0; s < q.images.size(0); ++s)
         for (int64_t j = 0; j < q.images.size(1); ++j)
-          if (q.valid[s][j].item<bool>() && !q.is_alt[s][j].item<bool>())
+          if (q.valid[s][j].item<bool>() && !q.is_alt[s][j].item<bool>()) {
             EXPECT_TRUE(torch::equal(goals[s][j], images[s][q.frame_index[s][j].item<int64_t>()]));
+          }
     }
   }
   EXPECT_GT(padded, 0);  // the padding case was exercised

@@ -1,11 +1,13 @@
 // data::pin_batch (the loader's pin_memory option): every tensor of a batch moves to page-locked
 // host memory with its values unchanged, so the training loops' non_blocking copies are async.
 // The images stay uint8 there; data::normalize_on_device copies them to the GPU and normalizes
-// them on it, bit-identical to the host computation.
+// them on it, bit-identical to the host computation. data::to_device_async takes host-made
+// (pageable) tensors the same way.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include "data/batch_loader.h"
+#include "data/host_to_device.h"
 #include "data/image_norm.h"
 #include "test_util.h"
 
@@ -58,6 +60,18 @@ TEST(NormalizeOnDevice, EveryPixelValueBitIdenticalToHost_CUDA) {
   auto all = torch::arange(256, torch::kInt64).to(torch::kUInt8);
   auto u8 = torch::stack({all, all.flip(0), all.roll(85)}, -1).view({4, 8, 8, 3}).contiguous();
   EXPECT_TRUE(torch::equal(normalize_on_device(u8, torch::kCUDA).cpu(), normalize_on_device(u8, torch::kCPU)));
+}
+
+// A pageable host tensor reaches the GPU through pinned memory, values kept; pinned ones as they are.
+TEST(PinBatch, ToDeviceAsyncCopiesPageableTensors_CUDA) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  const auto mask = torch::rand({4, 2, 16}) > 0.5;  // like a host-made MIM mask
+  ASSERT_FALSE(mask.is_pinned());
+  const auto on_gpu = to_device_async(mask, torch::kCUDA);
+  EXPECT_TRUE(on_gpu.is_cuda());
+  EXPECT_TRUE(torch::equal(on_gpu.cpu(), mask));
+  const auto pinned = torch::arange(12, torch::kFloat32).pin_memory();
+  EXPECT_TRUE(torch::equal(to_device_async(pinned, torch::kCUDA).cpu(), pinned));
 }
 
 // The loader with pin_memory hands out uint8 images in pinned memory.

@@ -9,6 +9,7 @@
 #include "monitoring/training_metrics.h"
 #include "trainer/cache/cache_error.h"
 #include "trainer/cache/cache_inputs.h"
+#include "trainer/run_setup.h"
 
 namespace chimera::trainer::cache {
 
@@ -42,7 +43,8 @@ CachedTeacherTargets::CachedTeacherTargets(const config::Config& config, data::E
       }
     }
   }
-  prefetcher_ = std::make_unique<TargetPrefetcher>(*cache_);
+  // Pinned reads for a GPU distiller: the (N, B, S, E) targets then copy asynchronously.
+  prefetcher_ = std::make_unique<TargetPrefetcher>(*cache_, pin_host_memory(config));
   if (verbose) {
     std::cout << "[distill] teacher targets from the cache " << dir.string() << " (" << manifest.total_targets
               << " targets, " << dtype_name(manifest.identity.dtype) << ", " << manifest.identity.plan.describe()

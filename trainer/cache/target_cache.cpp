@@ -59,7 +59,8 @@ int64_t TargetCache::episode_length(int64_t episode) const {
   return it == lengths_.end() ? -1 : it->second;
 }
 
-torch::Tensor TargetCache::read(const std::vector<int64_t>& episodes, const std::vector<int64_t>& ends) {
+torch::Tensor TargetCache::read(const std::vector<int64_t>& episodes, const std::vector<int64_t>& ends,
+                                bool pinned) {
   const auto start = std::chrono::steady_clock::now();
   const auto B = static_cast<int64_t>(episodes.size()), N = static_cast<int64_t>(ends.size());
   const CacheIdentity& id = manifest_.identity;
@@ -81,7 +82,7 @@ torch::Tensor TargetCache::read(const std::vector<int64_t>& episodes, const std:
       wanted[location->shard].emplace_back(n * B + b, location->row);
     }
   }
-  auto out = torch::empty({N, B, id.slots, id.dim}, torch::kFloat32);
+  auto out = torch::empty({N, B, id.slots, id.dim}, torch::dtype(torch::kFloat32).pinned_memory(pinned));
   auto flat = out.view({N * B, id.slots, id.dim});
   int64_t bytes = 0;
   for (const auto& [shard, slots] : wanted) {

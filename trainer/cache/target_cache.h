@@ -46,8 +46,9 @@ class TargetCache {
   int64_t episode_length(int64_t episode) const;
   int64_t num_episodes() const { return static_cast<int64_t>(lengths_.size()); }
 
-  // ends (N) x episodes (B) -> (N, B, S, E) float32 (CPU). Thread-safe.
-  torch::Tensor read(const std::vector<int64_t>& episodes, const std::vector<int64_t>& ends);
+  // ends (N) x episodes (B) -> (N, B, S, E) float32 (CPU). Thread-safe. pinned: the result
+  // lies in page-locked memory (needs CUDA), so its copy to the GPU is asynchronous.
+  torch::Tensor read(const std::vector<int64_t>& episodes, const std::vector<int64_t>& ends, bool pinned = false);
   CacheReadStats stats() const;
 
  private:

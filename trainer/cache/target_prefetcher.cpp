@@ -6,7 +6,8 @@
 
 namespace chimera::trainer::cache {
 
-TargetPrefetcher::TargetPrefetcher(TargetCache& cache) : cache_(cache), thread_([this] { work(); }) {}
+TargetPrefetcher::TargetPrefetcher(TargetCache& cache, bool pin)
+    : cache_(cache), pin_(pin), thread_([this] { work(); }) {}
 
 TargetPrefetcher::~TargetPrefetcher() {
   {
@@ -38,7 +39,7 @@ torch::Tensor TargetPrefetcher::take(const std::vector<int64_t>& episodes, const
     result_ = torch::Tensor();
     failure_ = nullptr;
     lock.unlock();
-    return cache_.read(episodes, ends);
+    return cache_.read(episodes, ends, pin_);
   }
   const auto start = std::chrono::steady_clock::now();
   cv_.wait(lock, [&] { return ready_; });
@@ -66,7 +67,7 @@ void TargetPrefetcher::work() {
     torch::Tensor result;
     std::exception_ptr failure;
     try {
-      result = cache_.read(episodes, ends);
+      result = cache_.read(episodes, ends, pin_);
     } catch (...) {
       failure = std::current_exception();
     }

@@ -23,7 +23,8 @@ namespace chimera::trainer::cache {
 
 class TargetPrefetcher {
  public:
-  explicit TargetPrefetcher(TargetCache& cache);
+  // pin: every read lands in page-locked memory (TargetCache::read), for a CUDA distiller.
+  explicit TargetPrefetcher(TargetCache& cache, bool pin = false);
   ~TargetPrefetcher();
   TargetPrefetcher(const TargetPrefetcher&) = delete;
   TargetPrefetcher& operator=(const TargetPrefetcher&) = delete;
@@ -38,6 +39,7 @@ class TargetPrefetcher {
   void work();
 
   TargetCache& cache_;
+  const bool pin_;
   mutable std::mutex mutex_;
   std::condition_variable cv_;
   bool stop_ = false;
