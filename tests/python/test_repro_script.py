@@ -18,10 +18,10 @@ OVERRIDES = ("data.episodes=6 data.episode_length=48 data.alt_per_episode=12 tra
              "monitoring.enabled=false")
 
 
-def repro(root, *stages):
+def repro(root, *stages, **env_extra):
     env = dict(os.environ, CHIMERA=str(CHIMERA_BIN), REPRO_CONFIG=str(SOURCE_DIR / "configs" / "tiny.yaml"),
-               REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6", REPRO_CALIBRATE_STUDENTS="2", REPRO_TEACHER_S="3",
-               REPRO_STUDENT_S="2")
+               REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6",
+               REPRO_CALIBRATE_STUDENTS="2", REPRO_TEACHER_S="3", REPRO_STUDENT_S="2", **env_extra)
     return subprocess.run(["bash", SCRIPT, *stages], env=env, capture_output=True, text=True, timeout=900)
 
 
@@ -43,8 +43,9 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert teacher_config["steps"] == steps["TEACHER_STEPS"]
     assert teacher_config["length_hold_steps"] == steps["TEACHER_HOLD_STEPS"]
     assert teacher_config["length_ramp_steps"] == steps["TEACHER_RAMP_STEPS"]
-    # The slowest of the two calibration students set the student steps.
-    assert "slowest of 2 students" in (root / "steps.env").read_text()
+    # Three timed rates, recorded so that another root can reuse them.
+    rates = re.search(r'^REPRO_CALIBRATED_RATES="([\d.e+ ]+)"$', (root / "steps.env").read_text(), re.M)
+    assert rates and len(rates.group(1).split()) == 3, (root / "steps.env").read_text()
     kinaema_config = yaml.safe_load((root / "kinaema" / "config.yaml").read_text())
     assert kinaema_config["distill"]["weight"] == 0 and kinaema_config["train"]["steps"] == steps["STUDENT_STEPS"]
     swept = yaml.safe_load((root / "chimera-lambda-0.01" / "config.yaml").read_text())
@@ -70,3 +71,23 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     log = (fresh / "logs" / "teacher.log").read_text()
     assert f"resumed from {fresh}/teacher/checkpoints/step-{steps['TEACHER_STEPS']:06d}" in log, log[-2000:]
+
+
+def test_calibrate_counts_teacher_steps_at_the_curriculum_mean_length(tmp_path):
+    """By hand, tiny sizes (batch 4, teacher T in [8, 32]), 3 s for the teacher, 2 s per student:
+    100 seq/s over the whole range (mean T 20) and 200 at T = 8 make 1/200 s + (20 - 8) x slope
+    = 1/100 s, slope 1/2400 s per frame. The curriculum (hold 0.3, ramp 0.4) has mean T
+    8 + 24 x (0.4 / 4 + 0.3 / 2) = 14: 1/200 + 6/2400 = 0.0075 s per sequence, 3 / (4 x 0.0075)
+    = 100 steps; without the curriculum it would be 3 / (4 x 0.01) = 75. Students: 50 x 2 / 4 = 25."""
+    root = tmp_path / "given"
+    r = repro(root, "calibrate", REPRO_CALIBRATED_RATES="100 200 50")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    assert steps_env(root) == {"TEACHER_STEPS": "100", "STUDENT_STEPS": "25", "TEACHER_HOLD_STEPS": "30",
+                               "TEACHER_RAMP_STEPS": "40"}
+    assert "mean T over the curriculum 14.0 (20.0 without it)" in (root / "steps.env").read_text()
+    # Short sequences no faster (launch-bound): no gain is counted, 3 / (4 x 0.01) = 75.
+    r = repro(tmp_path / "flat", "calibrate", REPRO_CALIBRATED_RATES="100 90 50")
+    assert r.returncode == 0 and steps_env(tmp_path / "flat")["TEACHER_STEPS"] == "75", r.stdout + r.stderr
+    r = repro(tmp_path / "bad", "calibrate", REPRO_CALIBRATED_RATES="100 0")
+    assert r.returncode != 0 and "need three rates > 0" in r.stderr, r.stdout + r.stderr
+    assert not (tmp_path / "bad" / "steps.env").exists()
