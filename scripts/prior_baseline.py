@@ -24,14 +24,20 @@ def accuracies(translation_error, rotation_error):
     return [100.0 * np.mean((translation_error < m) & (rotation_error < d)) for m, d in THRESHOLDS]
 
 
+def read_predictions(predictions, keys):
+    """(model names, {key: column}) of a predictions.h5."""
+    with h5py.File(predictions, "r") as f:
+        names = [n.decode() if isinstance(n, bytes) else n for n in f["model_names"][()]]
+        return names, {k: f[k][()] for k in keys}
+
+
 def baseline_rows(predictions):
     """Per model and sequence length: a dict with name, seq_len, queries, model / identity /
     best_constant accuracies (3 thresholds each), spread (of the predicted translations, m) and
     true_spread."""
-    with h5py.File(predictions, "r") as f:
-        names = [n.decode() if isinstance(n, bytes) else n for n in f["model_names"][()]]
-        cols = {k: f[k][()] for k in ["model", "seq_len", "memory_step", "pred_translation", "true_translation",
-                                     "true_rotation", "translation_error_m", "rotation_error_deg"]}
+    names, cols = read_predictions(predictions, ["model", "seq_len", "memory_step", "pred_translation",
+                                                 "true_translation", "true_rotation", "translation_error_m",
+                                                 "rotation_error_deg"])
     rows = []
     for m, name in enumerate(names):
         for seq_len in sorted(set(cols["seq_len"].tolist())):
