@@ -15,10 +15,11 @@ import compare_models  # noqa: E402
 SCRIPT = str(SOURCE_DIR / "scripts" / "compare_models.py")
 
 
-def write_predictions(path, names, correct, episodes=4, queries=5, seq_len=10):
+def write_predictions(path, names, correct, episodes=4, queries=5, seq_len=10, skip=None):
     """correct[m][e]: whether model m's queries of episode e are right (0.1 m / 1 deg off) or
-    wrong (3 m / 120 deg off: outside every threshold)."""
-    rows = [(m, e) for m in range(len(names)) for e in range(episodes) for _ in range(queries)]
+    wrong (3 m / 120 deg off: outside every threshold). skip=(m, e): model m has no queries of
+    episode e (as if from another eval)."""
+    rows = [(m, e) for m in range(len(names)) for e in range(episodes) for _ in range(queries) if (m, e) != skip]
     good = np.array([correct[m][e] for m, e in rows])
     with h5py.File(path, "w") as f:
         f["model_names"] = np.array(names, dtype=h5py.string_dtype())
@@ -62,3 +63,9 @@ def test_names_that_match_no_model_or_several_are_one_line_errors(tmp_path):
         assert r.returncode != 0 and says in r.stderr and "models: Chimera (ours) [a]" in r.stderr, r.stderr
     r = subprocess.run([sys.executable, SCRIPT, str(p), "[b]", "Kinaema", "--markdown"], capture_output=True, text=True)
     assert r.returncode == 0 and "| 10 | 1m/10° | 100.0 | 0.0 | +100.0 | [+100.0, +100.0] | 100 % |" in r.stdout, r.stdout
+
+
+def test_models_that_answered_different_queries_are_refused(tmp_path):
+    p = write_predictions(tmp_path / "p.h5", ["Chimera (ours)", "Kinaema"], [[1] * 4, [0] * 4], skip=(1, 2))
+    r = subprocess.run([sys.executable, SCRIPT, str(p), "Chimera", "Kinaema"], capture_output=True, text=True)
+    assert r.returncode != 0 and "answered different queries at T = 10" in r.stderr, r.stderr
