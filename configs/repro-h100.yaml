@@ -56,6 +56,10 @@ distill:
   min_len: 50
   max_len: 200
   segments: 4
+  # The paper's lambda. L_dist sums |M - B~| over S x E values (20 x 128 here, 20 x 3072 there),
+  # so the paper's weight per value is lambda = 0.024 at this size; on the CPU 0.001 had no
+  # measurable effect and 0.01 / 0.024 helped (docs/results/2026-12-18-cpu-table1). Sweep it:
+  # scripts/repro.sh chimera+chimera@0.01+chimera@0.024+kinaema.
   weight: 0.001
   queries: 16
   teacher: cache
