@@ -80,11 +80,9 @@ stage() {
     cache)
       run_logged cache "$chimera" build-cache --config "$config" "${extra[@]}" "${data_keys[@]}" \
         "distill.teacher_checkpoint=$root/teacher" "cache.out=$root/cache" ;;
-    chimera) distill_stage chimera ;;
-    chimera@*) distill_stage "chimera-lambda-${1#chimera@}" "distill.weight=${1#chimera@}" ;;
-    kinaema)
-      run_logged kinaema "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" \
-        checkpoint.resume=auto distill.weight=0 "distill.out=$root/kinaema" "$(from_steps_env train.steps STUDENT_STEPS)" ;;
+    chimera) student_stage chimera "${teacher_keys[@]}" ;;
+    chimera@*) student_stage "chimera-lambda-${1#chimera@}" "${teacher_keys[@]}" "distill.weight=${1#chimera@}" ;;
+    kinaema) student_stage kinaema distill.weight=0 ;;
     eval)
       local runs
       runs=$(run_dirs | sed "s|^|$root/|" | paste -sd, -)
@@ -94,12 +92,11 @@ stage() {
   esac
 }
 
-distill_stage() {  # NAME [KEY=VALUE...]: a Chimera student from the cache in ROOT/NAME
+student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME
   local name=$1
   shift
   run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" \
-    checkpoint.resume=auto "distill.teacher_checkpoint=$root/teacher" "distill.cache=$root/cache" \
-    "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@"
+    checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@"
 }
 
 run_dirs() {  # the training runs ROOT holds, teacher first, then the Chimera runs, Kinaema last
@@ -108,6 +105,7 @@ run_dirs() {  # the training runs ROOT holds, teacher first, then the Chimera ru
     run=${run##*/}
     [ -d "$root/$run" ] && echo "$run"
   done
+  return 0
 }
 
 train_key() {  # KEY: train.KEY of the resolved config
@@ -134,10 +132,13 @@ measure_rates() {  # prints "TEACHER_FULL TEACHER_SHORT STUDENT" in seq/s, or fa
       >"$root/logs/calibrate-student-$k.log" 2>&1 &
     pids+=($!)
   done
+  local failed=0  # wait for every student, so that none is left running after a failure
   for k in "${!pids[@]}"; do
-    wait "${pids[$k]}" ||
-      { echo "repro: calibrate: student $((k + 1)) failed (see $root/logs/calibrate-student-$((k + 1)).log)" >&2; return 1; }
+    wait "${pids[$k]}" && continue
+    echo "repro: calibrate: student $((k + 1)) failed (see $root/logs/calibrate-student-$((k + 1)).log)" >&2
+    failed=1
   done
+  [ $failed -eq 0 ] || return 1
   rm -rf -- "$scratch"
   echo "$(seq_per_s "$root/logs/calibrate-teacher-full.log") $(seq_per_s "$root/logs/calibrate-teacher-short.log")" \
     "$(for ((k = 1; k <= students; k++)); do seq_per_s "$root/logs/calibrate-student-$k.log"; done | sort -g | head -1)"
@@ -175,6 +176,7 @@ calibrate() {  # write ROOT/steps.env from measured (or given) rates
 
 
 data_keys=("data.train=$root/data/train.h5" "data.test=$root/data/test.h5")
+teacher_keys=("distill.teacher_checkpoint=$root/teacher" "distill.cache=$root/cache")  # Chimera's targets
 while [ $# -gt 0 ]; do
   case "$1" in
     pack)  # each run's directory (latest checkpoint, config, logs) as one tar of < 16 MB
