@@ -156,6 +156,18 @@ TEST(EvalReport, ResultsJsonRoundTrips) {
   remove_tree(dir);
 }
 
+TEST(EvalReport, ModelKindsRoundTripThroughTheirJsonNames) {
+  for (ModelKind kind : {ModelKind::kTeacher, ModelKind::kHistory, ModelKind::kChimera, ModelKind::kKinaema})
+    EXPECT_EQ(parse_model_kind(model_kind_name(kind)), kind) << model_kind_name(kind);
+  EXPECT_EQ(model_kind_name(ModelKind::kHistory), "history");
+  try {
+    parse_model_kind("transformer");
+    FAIL() << "expected an error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("'transformer'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(EvalReport, ResultsJsonErrorsNameTheFile) {
   const auto dir = temp_dir("json_bad");
   const auto path = (dir / "results.json").string();

@@ -1,6 +1,6 @@
 // run_evaluation (trainer/eval/eval_runner.h) end to end, in process, on the
-// tiny config: simulated train/test splits, a teacher and a Kinaema student
-// trained for one step. EvalHooks::predictions replaces the models' outputs
+// tiny config: simulated train/test splits, a teacher, a History Transformer and
+// a Kinaema student trained for one step. EvalHooks::predictions replaces the models' outputs
 // right before they are scored, so everything else — memories, query
 // selection, ground truth, pose_errors, the counters of Table 1 and of every
 // curve — is the code `chimera eval` runs.
@@ -12,13 +12,17 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "checkpoints/durable_file.h"
 #include "trainer/config/config.h"
 #include "trainer/distill_stage.h"
 #include "trainer/eval/eval_runner.h"
+#include "trainer/eval/predictions_h5.h"
+#include "trainer/eval/report_markdown.h"
 #include "trainer/simulate_stage.h"
 #include "trainer/teacher_stage.h"
 
@@ -27,6 +31,7 @@ namespace {
 namespace fs = std::filesystem;  // paths only: see checkpoints/durable_file.h
 
 fs::path g_dir;  // the suite's data and checkpoints
+std::string history_dir() { return (g_dir / "history").string(); }
 
 std::vector<std::string> tiny_overrides() {
   return {"data.train=" + (g_dir / "train.h5").string(),
@@ -58,6 +63,7 @@ class EvalRunner : public ::testing::Test {
     StageOptions quiet;
     quiet.print_config = false;
     ASSERT_EQ(run_teacher_training(tiny(), quiet), 0);
+    ASSERT_EQ(run_teacher_training(tiny({"model.teacher.bottleneck=false", "train.out=" + history_dir()}), quiet), 0);
     ASSERT_EQ(run_distillation(tiny(), quiet), 0);
   }
   static void TearDownTestSuite() { checkpoints::durable::remove_tree(g_dir); }
@@ -162,6 +168,67 @@ TEST_F(EvalRunner, MemoryStabilityOfStudentAndTeacher) {
   EXPECT_TRUE(teacher.token_change_counts.empty());
   for (const auto* s : {&teacher, &student})
     for (double n : s->normalized_update_norm) EXPECT_TRUE(std::isfinite(n) && n > 0) << n;
+}
+
+// Teacher, History Transformer and student, with every prediction saved.
+config::Config three_models(const std::vector<std::string>& more = {}) {
+  std::vector<std::string> overrides = {"eval.checkpoints=[" + (g_dir / "teacher").string() + "," + history_dir() +
+                                            "," + (g_dir / "student").string() + "]",
+                                        "eval.episodes=2", "eval.save_predictions=true"};
+  overrides.insert(overrides.end(), more.begin(), more.end());
+  return tiny(overrides);
+}
+
+TEST_F(EvalRunner, HistoryTransformerIsEvaluatedAsAHistoryModel) {
+  const EvalResults r = run_evaluation(three_models());
+  ASSERT_EQ(r.models.size(), 3u);
+  const ModelResult& history = r.models[1];
+  EXPECT_EQ(history.kind, ModelKind::kHistory);
+  EXPECT_EQ(history.name, "History Transformer");
+  const auto stored = config::load_config(std::string(CHIMERA_SOURCE_DIR) + "/configs/tiny.yaml");
+  EXPECT_EQ(history.memory_values, 32 * stored.model.teacher.dim);  // every frame token at the longest length
+  ASSERT_EQ(history.table.size(), 2u);
+  for (const auto& e : history.table) EXPECT_GT(e.accuracy.total, 0) << "seq_len " << e.seq_len;
+  EXPECT_EQ(history.table[0].accuracy.total, r.models[0].table[0].accuracy.total);  // the teacher's queries
+  EXPECT_FALSE(history.matrix.cells.empty());
+  EXPECT_TRUE(history.stability.steps.empty());  // no fixed-size memory to compare over time
+  const std::string md = report_markdown(r, "figures");
+  EXPECT_NE(md.find("| History Transformer *(not comparable)* | yes |"), std::string::npos) << md;
+  EXPECT_NE(md.find("History Transformer: N_t and token change"), std::string::npos) << md;
+}
+
+TEST_F(EvalRunner, EveryModelAnswersFromItsPrefixOnly) {
+  // Memory step m is in the grids of both lengths (16: 2, 4, .., 16; 32: 4, 8, .., 32) for
+  // m = 4, 8, 12, 16. Evaluated at length 32 the non-causal models hold frames 17..32 too;
+  // a model that let them in would answer those queries differently than at length 16.
+  run_evaluation(three_models());
+  const PredictionsTable t = read_predictions((g_dir / "eval" / "predictions.h5").string());
+  ASSERT_EQ(t.model_names.size(), 3u);
+  // Rows of one (model, episode, memory step) per length, in the order they were answered
+  // (the same eligible queries, in the same order, at both lengths).
+  using Key = std::tuple<int32_t, int64_t, int64_t>;
+  std::map<Key, std::map<int64_t, std::vector<size_t>>> rows;
+  for (size_t i = 0; i < t.rows(); ++i) rows[{t.model[i], t.episode[i], t.memory_step[i]}][t.seq_len[i]].push_back(i);
+  std::vector<int64_t> compared(3, 0);
+  for (const auto& [key, by_length] : rows) {
+    if (by_length.size() != 2) continue;  // m in one grid only
+    const auto& at_16 = by_length.at(16);
+    const auto& at_32 = by_length.at(32);
+    const auto model = static_cast<size_t>(std::get<0>(key));
+    ASSERT_EQ(at_16.size(), at_32.size()) << t.model_names[model] << " memory step " << std::get<2>(key);
+    for (size_t q = 0; q < at_16.size(); ++q) {
+      const size_t i = at_16[q], j = at_32[q];
+      ASSERT_EQ(t.query_step[i], t.query_step[j]);
+      ASSERT_EQ(t.true_translation[3 * i], t.true_translation[3 * j]);  // the same query
+      ++compared[model];
+      for (int k = 0; k < 3; ++k)
+        EXPECT_NEAR(t.pred_translation[3 * i + k], t.pred_translation[3 * j + k], 1e-4)
+            << t.model_names[model] << " episode " << t.episode[i] << " memory step " << t.memory_step[i];
+      for (int k = 0; k < 9; ++k)
+        EXPECT_NEAR(t.pred_rotation[9 * i + k], t.pred_rotation[9 * j + k], 1e-4) << t.model_names[model];
+    }
+  }
+  for (size_t m = 0; m < 3; ++m) EXPECT_GT(compared[m], 8) << t.model_names[m];
 }
 
 }  // namespace

@@ -11,6 +11,7 @@ std::string model_kind_name(ModelKind kind) {
     case ModelKind::kTeacher: return "teacher";
     case ModelKind::kChimera: return "chimera";
     case ModelKind::kKinaema: return "kinaema";
+    case ModelKind::kHistory: return "history";
   }
   return "chimera";
 }
@@ -19,7 +20,8 @@ ModelKind parse_model_kind(const std::string& name) {
   if (name == "teacher") return ModelKind::kTeacher;
   if (name == "chimera") return ModelKind::kChimera;
   if (name == "kinaema") return ModelKind::kKinaema;
-  throw std::invalid_argument("unknown model kind '" + name + "' (expected teacher | chimera | kinaema)");
+  if (name == "history") return ModelKind::kHistory;
+  throw std::invalid_argument("unknown model kind '" + name + "' (expected teacher | chimera | kinaema | history)");
 }
 
 bool same_counts(const AccuracyCounter& a, const AccuracyCounter& b) {

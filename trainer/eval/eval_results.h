@@ -20,9 +20,11 @@
 
 namespace chimera::trainer {
 
-enum class ModelKind { kTeacher, kChimera, kKinaema };
+// kTeacher: the LBHT; kHistory: the History Transformer baseline (no bottleneck: its memory is
+// the growing frame history); kChimera / kKinaema: the recurrent student with / without distillation.
+enum class ModelKind { kTeacher, kChimera, kKinaema, kHistory };
 
-// "teacher" | "chimera" | "kinaema" (the JSON spelling); the reverse throws
+// "teacher" | "chimera" | "kinaema" | "history" (the JSON spelling); the reverse throws
 // std::invalid_argument naming the bad value.
 std::string model_kind_name(ModelKind kind);
 ModelKind parse_model_kind(const std::string& name);

@@ -42,7 +42,8 @@ struct LoadedModel {
   std::shared_ptr<models::StudentRollout> rollout;
 };
 
-LoadedModel load_model(const std::string& path, const torch::Device& device, bool bf16) {
+// longest: the longest evaluated length (the History Transformer's memory is that many frame tokens).
+LoadedModel load_model(const std::string& path, const torch::Device& device, bool bf16, int64_t longest) {
   const auto dir = checkpoints::CheckpointStore::resolve(path);
   const auto checkpoint = checkpoints::Checkpoint::open(dir);
   const auto stored = config::parse_config(checkpoint.config(), dir.string() + "/manifest.yaml config");
@@ -51,16 +52,19 @@ LoadedModel load_model(const std::string& path, const torch::Device& device, boo
   model.result.checkpoint_sha256 = checkpoints::Sha256::of_file(dir / "manifest.yaml");
   const auto names = checkpoint.module_names();
   if (std::find(names.begin(), names.end(), "teacher") != names.end()) {
-    if (!stored.model.teacher.bottleneck) {
-      throw std::invalid_argument(dir.string() + ": History Transformer checkpoints are not evaluated yet");
-    }
     model.teacher = make_teacher(stored, false);
     checkpoint.load_module("teacher", *model.teacher);
     model.teacher->to(device);
     model.teacher->eval();
-    model.result.kind = ModelKind::kTeacher;
-    model.result.name = "LBHT (teacher)";
-    model.result.memory_values = stored.model.teacher.tokens * stored.model.teacher.dim;
+    if (stored.model.teacher.bottleneck) {
+      model.result.kind = ModelKind::kTeacher;
+      model.result.name = "LBHT (teacher)";
+      model.result.memory_values = stored.model.teacher.tokens * stored.model.teacher.dim;
+    } else {
+      model.result.kind = ModelKind::kHistory;
+      model.result.name = "History Transformer";
+      model.result.memory_values = longest * stored.model.teacher.dim;
+    }
   } else if (std::find(names.begin(), names.end(), "student") != names.end()) {
     model.student = make_student(stored, false);
     checkpoint.load_module("student", *model.student);
@@ -93,12 +97,14 @@ std::vector<int64_t> query_edges(int64_t length) {
   return edges;
 }
 
-// The memories of one episode at the grid steps: (G, S, E). With `stability`,
-// also what the stability analysis needs: the student's whole trajectory
-// M_0..M_T (one rollout), or the teacher's bottleneck at m - 1 for every grid
-// step m >= 2 (the teacher is non-causal: B~_{m-1} is its own prefix).
+// The memories of one episode at the grid steps: tokens (G, S, E); for the History
+// Transformer the frame tokens of each prefix, (G, T, E) with valid (G, T) marking frames
+// 1..m of row m (undefined otherwise). With `stability`, also what the stability analysis
+// needs: the student's whole trajectory M_0..M_T (one rollout), or the teacher's bottleneck
+// at m - 1 for every grid step m >= 2 (the teacher is non-causal: B~_{m-1} is its own prefix).
+// The History Transformer has none (its memory grows with t).
 struct EpisodeMemories {
-  torch::Tensor at_grid;                // (G, S, E)
+  models::MemoryTokens at_grid;
   torch::Tensor trajectory;             // (T + 1, S, E) student only
   std::vector<int64_t> sampled_steps;   // teacher: grid steps m >= 2
   torch::Tensor sampled_at, sampled_before;  // teacher: (K, S, E) B~_m and B~_{m-1}
@@ -107,10 +113,19 @@ struct EpisodeMemories {
 EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, const torch::Tensor& odometry,
                             const std::vector<int64_t>& grid, bool stability) {
   EpisodeMemories out;
+  if (model.result.kind == ModelKind::kHistory) {
+    // Non-causal: frame i of prefix m attends to frames 1..m only, so each grid step is its
+    // own pass; one batch, row g padded to T and cut to grid[g] frames by `lengths`.
+    const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
+    const auto rows = static_cast<int64_t>(grid.size());
+    const auto lengths = torch::tensor(grid, torch::kInt64).to(obs.device());
+    out.at_grid = model.teacher->memory(obs.expand({rows, -1, -1}), lengths);
+    return out;
+  }
   if (model.teacher) {
     const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
     if (!stability) {
-      out.at_grid = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
+      out.at_grid.tokens = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
       return out;
     }
     // One batch of prefixes: the grid steps and their predecessors, increasing.
@@ -134,7 +149,7 @@ EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, con
     auto rows = [&](const std::vector<int64_t>& r) {
       return all.index_select(0, torch::tensor(r, torch::kInt64).to(all.device()));
     };
-    out.at_grid = rows(grid_rows);
+    out.at_grid.tokens = rows(grid_rows);
     if (!out.sampled_steps.empty()) {
       out.sampled_at = rows(at_rows);
       out.sampled_before = rows(before_rows);
@@ -145,19 +160,18 @@ EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, con
   const auto obs = model.student->encode_frames(images, odometry);  // (1, T, D)
   TORCH_CHECK(obs.size(1) == length, "eval: ", obs.size(1), " observation tokens for ", length, " frames");
   const auto all = torch::cat(model.rollout->run(obs, model.student->init_memory(1)));  // (T + 1, S, E)
-  out.at_grid = all.index_select(0, torch::tensor(grid, torch::kInt64).to(all.device()));
+  out.at_grid.tokens = all.index_select(0, torch::tensor(grid, torch::kInt64).to(all.device()));
   if (stability) out.trajectory = all;
   return out;
 }
 
-// Decodes `goals` (Q, 3, H, W) from one memory (S, E) -> (Q, 12).
-torch::Tensor decode(LoadedModel& model, const torch::Tensor& memory, const torch::Tensor& goals) {
-  if (model.teacher) {
-    models::MemoryTokens tokens;
-    tokens.tokens = memory.unsqueeze(0);
-    return model.teacher->decode(tokens, goals.unsqueeze(0)).squeeze(0);
-  }
-  return model.student->decode(memory.unsqueeze(0), goals.unsqueeze(0)).squeeze(0);
+// Decodes `goals` (Q, 3, H, W) from the memory at grid step g -> (Q, 12).
+torch::Tensor decode(LoadedModel& model, const models::MemoryTokens& at_grid, int64_t g, const torch::Tensor& goals) {
+  models::MemoryTokens one;
+  one.tokens = at_grid.tokens.narrow(0, g, 1);  // (1, S, E)
+  if (at_grid.valid.defined()) one.valid = at_grid.valid.narrow(0, g, 1);
+  if (model.teacher) return model.teacher->decode(one, goals.unsqueeze(0)).squeeze(0);
+  return model.student->decode(one.tokens, goals.unsqueeze(0)).squeeze(0);
 }
 
 // Every AccuracyCounter of a result, in a fixed order (for summing over ranks).
@@ -214,7 +228,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
   std::vector<LoadedModel> loaded;
   std::vector<std::string> names;
   for (const std::string& path : config.eval.checkpoints) {
-    loaded.push_back(load_model(path, device, config.train.bf16));
+    loaded.push_back(load_model(path, device, config.train.bf16, longest));
     names.push_back(loaded.back().result.name);
   }
   names = unique_display_names(names, config.eval.checkpoints);
@@ -281,7 +295,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
           const auto rgb = observed ? file.read_rgb_at(local, indices) : file.read_alt_rgb_at(local, indices);
           const auto goals = data::normalize_on_device(rgb, device);
           const auto truth = models::relative_pose(poses[m - 1].unsqueeze(0), query_poses.index_select(0, eligible));
-          auto pred = decode(model, memories.at_grid[static_cast<int64_t>(g)], goals).to(torch::kFloat64).cpu();
+          auto pred = decode(model, memories.at_grid, static_cast<int64_t>(g), goals).to(torch::kFloat64).cpu();
           if (hooks.predictions) pred = hooks.predictions(pred, truth).to(torch::kFloat64).cpu();
           const PoseErrors errors = pose_errors(pred, truth.translation, truth.rotation);
           const auto steps = query_steps.index_select(0, eligible);

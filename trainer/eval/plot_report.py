@@ -32,11 +32,13 @@ FIGURES = [
     "fig5_token_change_histogram.png",
 ]
 
-# One look per model kind, so the teacher / Chimera / Kinaema read the same in every figure.
+# One look per model kind, so the teacher / History Transformer / Chimera / Kinaema read the same
+# in every figure.
 KIND_STYLE = {
     "teacher": dict(color="black", linestyle="--", marker="s"),
     "chimera": dict(color="tab:blue", linestyle="-", marker="o"),
     "kinaema": dict(color="tab:orange", linestyle="-", marker="^"),
+    "history": dict(color="dimgray", linestyle=":", marker="D"),
 }
 EXTRA_COLORS = ["tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
 

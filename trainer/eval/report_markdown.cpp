@@ -30,15 +30,19 @@ std::string fixed1(double v) {
 int kind_rank(ModelKind k) {
   switch (k) {
     case ModelKind::kTeacher: return 0;
-    case ModelKind::kKinaema: return 1;
-    case ModelKind::kChimera: return 2;
+    case ModelKind::kHistory: return 1;
+    case ModelKind::kKinaema: return 2;
+    case ModelKind::kChimera: return 3;
   }
-  return 3;
+  return 4;
 }
+
+// The LBHT and the History Transformer attend over the observation history.
+bool sees_history(ModelKind k) { return k == ModelKind::kTeacher || k == ModelKind::kHistory; }
 
 std::string model_label(const ModelResult& m) {
   std::string label = cell(m.name);
-  if (m.kind == ModelKind::kTeacher) label += " *(not comparable)*";
+  if (sees_history(m.kind)) label += " *(not comparable)*";
   return label;
 }
 
@@ -99,7 +103,7 @@ std::string accuracy_table_markdown(const EvalResults& r) {
   for (size_t i = 0; i < lens.size() * kThresholdLabels.size(); ++i) md << "--:|";
   md << "\n";
   for (const auto* m : order) {
-    md << "| " << model_label(*m) << " | " << (m->kind == ModelKind::kTeacher ? "yes" : "no") << " | "
+    md << "| " << model_label(*m) << " | " << (sees_history(m->kind) ? "yes" : "no") << " | "
        << format_memory_size(m->memory_values) << " |";
     for (auto len : lens) {
       const auto* e = m->table_entry(len);
@@ -130,7 +134,10 @@ std::string report_markdown(const EvalResults& r, const std::string& figures_dir
   md << "\nColumn groups: sequence length ";
   for (size_t i = 0; i < lens.size(); ++i) md << (i ? " | " : "") << lens[i];
   md << ". The teacher (LBHT) attends over the observation history and is not comparable with the recurrent "
-        "models. Mem size = values in the memory (B × E).\n\n";
+        "models. Mem size = values in the memory (B × E)";
+  if (std::any_of(order.begin(), order.end(), [](const ModelResult* m) { return m->kind == ModelKind::kHistory; }))
+    md << "; the History Transformer keeps every frame token, T × E at the longest length";
+  md << ".\n\n";
 
   md << "Queries per cell:\n\n| Model |";
   for (auto len : lens) md << " seq len " << len << " |";
@@ -167,8 +174,12 @@ std::string report_markdown(const EvalResults& r, const std::string& figures_dir
     if (m->query_age.by_query_step.bins.empty()) none.push_back("query age");
     if (m->encoded_length.steps.empty()) none.push_back("encoded length");
     if (m->matrix.cells.empty()) none.push_back("accuracy matrix");
-    if (m->stability.steps.empty()) none.push_back("N_t");
-    if (m->stability.token_change_counts.empty() && m->kind != ModelKind::kTeacher) none.push_back("token change");
+    if (m->kind == ModelKind::kHistory) {
+      none.push_back("N_t and token change (its memory, the frame history, grows with t)");
+    } else {
+      if (m->stability.steps.empty()) none.push_back("N_t");
+      if (m->stability.token_change_counts.empty() && m->kind != ModelKind::kTeacher) none.push_back("token change");
+    }
     if (none.empty()) continue;
     missing << "- " << cell(m->name) << ": ";
     for (size_t i = 0; i < none.size(); ++i) missing << (i ? ", " : "") << none[i];

@@ -6,7 +6,7 @@
 //   "settings": {"split", "data_path", "seq_lens": [200, 800], "query_kind", "episodes",
 //                "world_size", "seed", "resolved_config"},
 //   "models": [{
-//     "name", "kind": "teacher|chimera|kinaema", "checkpoint": {"path", "sha256"}, "memory_values",
+//     "name", "kind": "teacher|history|chimera|kinaema", "checkpoint": {"path", "sha256"}, "memory_values",
 //     "table": [{"seq_len": 200, "accuracy": ACC}, ...],
 //     "query_age": {"memory_step": 800, "query_step_edges": [..n+1], "bins": [ACC x n]},
 //     "encoded_length": {"steps": [..n], "accuracy": [ACC x n]},
