@@ -2,7 +2,9 @@
 # The paper's Table 1 on Chimera's own simulator (issue 13): LBHT teacher, Chimera student
 # distilled from its cached bottleneck, Kinaema baseline (same student, lambda = 0), eval.
 #   scripts/repro.sh STAGE...     stages run in order; "a+b" runs a and b at the same time
-# STAGE: data | calibrate | teacher | cache | chimera | chimera@W | kinaema | eval | pack DIR | unpack DIR
+# STAGE: data | calibrate | teacher | history | cache | chimera | chimera@W | kinaema | eval | pack DIR | unpack DIR
+# history is the History Transformer baseline (the teacher without its bottleneck, paper Table 3),
+# trained in ROOT/history on the teacher's schedule ("teacher+history" runs both at once).
 # chimera@W is Chimera at distill.weight (lambda) W in ROOT/chimera-lambda-W, beside the config's
 # lambda in ROOT/chimera: a lambda sweep, e.g. "chimera+chimera@0.01+kinaema" runs three at once.
 # eval and pack take every run the root holds.
@@ -72,11 +74,8 @@ stage() {
           data.alt_per_episode=200 data.forward_m=0.25 data.turn_deg=10 "${extra[@]}" data.split=test \
           "data.out=$root/data/test.h5" ;;
     calibrate) calibrate ;;
-    teacher)
-      run_logged teacher "$chimera" train-teacher --config "$config" "${extra[@]}" "${data_keys[@]}" \
-        checkpoint.resume=auto "train.out=$root/teacher" "$(from_steps_env train.steps TEACHER_STEPS)" \
-        "$(from_steps_env train.length_hold_steps TEACHER_HOLD_STEPS)" \
-        "$(from_steps_env train.length_ramp_steps TEACHER_RAMP_STEPS)" ;;
+    teacher) teacher_stage teacher ;;
+    history) teacher_stage history model.teacher.bottleneck=false ;;
     cache)
       run_logged cache "$chimera" build-cache --config "$config" "${extra[@]}" "${data_keys[@]}" \
         "distill.teacher_checkpoint=$root/teacher" "cache.out=$root/cache" ;;
@@ -92,6 +91,15 @@ stage() {
   esac
 }
 
+teacher_stage() {  # NAME [KEY=VALUE...]: a history model (LBHT or History Transformer) trained in ROOT/NAME
+  local name=$1
+  shift
+  run_logged "$name" "$chimera" train-teacher --config "$config" "${extra[@]}" "${data_keys[@]}" \
+    checkpoint.resume=auto "train.out=$root/$name" "$(from_steps_env train.steps TEACHER_STEPS)" \
+    "$(from_steps_env train.length_hold_steps TEACHER_HOLD_STEPS)" \
+    "$(from_steps_env train.length_ramp_steps TEACHER_RAMP_STEPS)" "$@"
+}
+
 student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME
   local name=$1
   shift
@@ -99,9 +107,9 @@ student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained
     checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@"
 }
 
-run_dirs() {  # the training runs ROOT holds, teacher first, then the Chimera runs, Kinaema last
+run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, Kinaema
   local run
-  for run in teacher chimera "$root"/chimera-lambda-* kinaema; do
+  for run in teacher history chimera "$root"/chimera-lambda-* kinaema; do
     run=${run##*/}
     [ -d "$root/$run" ] && echo "$run"
   done

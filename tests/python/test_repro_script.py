@@ -1,6 +1,6 @@
 """scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
-calibrate -> teacher (length curriculum from calibrate's step counts) -> cache -> Chimera at two
-lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
+calibrate -> teacher beside the History Transformer (length curriculum from calibrate's step
+counts) -> cache -> Chimera at two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
 of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
 import json
 import os
@@ -31,7 +31,7 @@ def steps_env(root):
 
 def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
-    r = repro(root, "data", "calibrate", "teacher", "cache", "chimera+chimera@0.01+kinaema", "eval", "pack", tmp_path / "packed")
+    r = repro(root, "data", "calibrate", "teacher+history", "cache", "chimera+chimera@0.01+kinaema", "eval", "pack", tmp_path / "packed")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
 
     steps = {k: int(v) for k, v in steps_env(root).items()}
@@ -43,6 +43,10 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert teacher_config["steps"] == steps["TEACHER_STEPS"]
     assert teacher_config["length_hold_steps"] == steps["TEACHER_HOLD_STEPS"]
     assert teacher_config["length_ramp_steps"] == steps["TEACHER_RAMP_STEPS"]
+    history_config = yaml.safe_load((root / "history" / "config.yaml").read_text())
+    assert history_config["model"]["teacher"]["bottleneck"] is False
+    for key in ("steps", "length_hold_steps", "length_ramp_steps", "min_len", "max_len"):  # the teacher's schedule
+        assert history_config["train"][key] == teacher_config[key], key
     # Three timed rates, recorded so that another root can reuse them.
     rates = re.search(r'^REPRO_CALIBRATED_RATES="([\d.e+ ]+)"$', (root / "steps.env").read_text(), re.M)
     assert rates and len(rates.group(1).split()) == 3, (root / "steps.env").read_text()
@@ -55,7 +59,7 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     results = json.loads((root / "eval" / "results.json").read_text())
     models = results["models"]
     # Both Chimera runs are evaluated, told apart by their folder.
-    assert [m["name"] for m in models] == ["LBHT (teacher)", "Chimera (ours) [chimera]",
+    assert [m["name"] for m in models] == ["LBHT (teacher)", "History Transformer", "Chimera (ours) [chimera]",
                                            "Chimera (ours) [chimera-lambda-0.01]", "Kinaema"], models
     for model in models:
         assert [row["seq_len"] for row in model["table"]] == [16, 48], model["table"]
@@ -63,7 +67,7 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
 
     # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
     # teacher is already at its last step and trains no further.
-    for run in ("teacher", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
+    for run in ("teacher", "history", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
         tar = tmp_path / "packed" / f"repro-{run}.tar"
         assert 0 < tar.stat().st_size < 16 * 2**20, tar
     fresh = tmp_path / "fresh"
