@@ -113,17 +113,16 @@ struct EpisodeMemories {
 EpisodeMemories memories_of(LoadedModel& model, const torch::Tensor& images, const torch::Tensor& odometry,
                             const std::vector<int64_t>& grid, bool stability) {
   EpisodeMemories out;
-  if (model.result.kind == ModelKind::kHistory) {
-    // Non-causal: frame i of prefix m attends to frames 1..m only, so each grid step is its
-    // own pass; one batch, row g padded to T and cut to grid[g] frames by `lengths`.
-    const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
-    const auto rows = static_cast<int64_t>(grid.size());
-    const auto lengths = torch::tensor(grid, torch::kInt64).to(obs.device());
-    out.at_grid = model.teacher->memory(obs.expand({rows, -1, -1}), lengths);
-    return out;
-  }
   if (model.teacher) {
     const auto obs = model.teacher->encode_frames(images, odometry);  // (1, T, D)
+    if (model.result.kind == ModelKind::kHistory) {
+      // Non-causal: frame i of prefix m attends to frames 1..m only, so each grid step is its
+      // own pass; one batch, row g padded to T and cut to grid[g] frames by `lengths`.
+      const auto rows = static_cast<int64_t>(grid.size());
+      const auto lengths = torch::tensor(grid, torch::kInt64).to(obs.device());
+      out.at_grid = model.teacher->memory(obs.expand({rows, -1, -1}), lengths);
+      return out;
+    }
     if (!stability) {
       out.at_grid.tokens = bottleneck_at_ends(model.teacher, obs, grid).squeeze(1);
       return out;
