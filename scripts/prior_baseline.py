@@ -5,8 +5,11 @@ queries, memory_step == seq_len): its accuracy, the spread of its predicted tran
 the accuracy of two predictors that ignore the observations: the identity pose (zero
 translation, no rotation) and the best constant translation for these queries (their
 coordinate-wise median, with identity rotation; an oracle: it sees the answers).
-  scripts/prior_baseline.py PREDICTIONS.h5 [--markdown]"""
+--gate POINTS exits 1 unless every model leads the better of the two by more than POINTS at
+(2 m, 90 deg), Table 1's loosest column, e.g. before a teacher's targets are cached.
+  scripts/prior_baseline.py PREDICTIONS.h5 [--markdown] [--gate POINTS]"""
 import argparse
+import sys
 
 import h5py
 import numpy as np
@@ -57,12 +60,28 @@ def baseline_rows(predictions):
     return rows
 
 
+def gate_failures(rows, points):
+    """One line per row whose model does not lead the better observation-blind predictor by more
+    than `points` at (2 m, 90 deg); empty when every row does."""
+    failures = []
+    for r in rows:
+        blind = max(r["identity"][-1], r["best_constant"][-1])
+        if not r["model"][-1] > blind + points:
+            failures.append(f"{r['name']} at T = {r['seq_len']}: {r['model'][-1]:.1f} % at 2m/90° is not more than "
+                            f"{points:g} points above the observation-blind {blind:.1f} %")
+    return failures
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("predictions")
     parser.add_argument("--markdown", action="store_true", help="a markdown table instead of text")
+    parser.add_argument("--gate", type=float, metavar="POINTS",
+                        help="exit 1 unless every model leads the prior by more than POINTS at 2m/90°")
     args = parser.parse_args()
     rows = baseline_rows(args.predictions)
+    if not rows:
+        sys.exit(f"prior_baseline: {args.predictions}: no queries at memory_step == seq_len")
     fmt = lambda a: " / ".join(f"{x:.1f}" for x in a)
     if args.markdown:
         print("| Model | T | queries | model (1m/10°, 1m/90°, 2m/90°) | identity pose | best constant | "
@@ -76,6 +95,11 @@ def main():
             print(f"{r['name']:24s} T={r['seq_len']:4d} n={r['queries']:6d} model {fmt(r['model']):18s} "
                   f"identity {fmt(r['identity']):18s} best-constant {fmt(r['best_constant']):18s} "
                   f"spread pred {r['spread']:.2f} m true {r['true_spread']:.2f} m")
+    if args.gate is not None:
+        failures = gate_failures(rows, args.gate)
+        for failure in failures:
+            print(f"prior_baseline: {args.predictions}: {failure}", file=sys.stderr)
+        sys.exit(1 if failures else 0)
 
 
 if __name__ == "__main__":

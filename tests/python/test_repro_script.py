@@ -1,11 +1,12 @@
 """scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
 calibrate -> teacher beside the History Transformer (length curriculum from calibrate's step
-counts) -> cache -> Chimera at two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
+counts) -> teacher-check (against the prior, margin switched off here) -> cache -> Chimera at two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
 of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
 import json
 import os
 import re
 import subprocess
+import tarfile
 
 import yaml
 
@@ -31,8 +32,14 @@ def steps_env(root):
 
 def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
-    r = repro(root, "data", "calibrate", "teacher+history", "cache", "chimera+chimera@0.01+kinaema", "eval", "pack", tmp_path / "packed")
+    # A tiny teacher trained for seconds is at the prior: a margin of -100 points lets any pass.
+    r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache", "chimera+chimera@0.01+kinaema",
+              "eval", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    # The check evaluated both history models on held-out val scenes at the student's longest T.
+    check = json.loads((root / "teacher-check" / "results.json").read_text())
+    assert [m["name"] for m in check["models"]] == ["LBHT (teacher)", "History Transformer"], check["models"]
+    assert [row["seq_len"] for row in check["models"][0]["table"]] == [32]
 
     steps = {k: int(v) for k, v in steps_env(root).items()}
     assert steps["TEACHER_STEPS"] > 0 and steps["STUDENT_STEPS"] > 0, steps
@@ -70,11 +77,22 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     for run in ("teacher", "history", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
         tar = tmp_path / "packed" / f"repro-{run}.tar"
         assert 0 < tar.stat().st_size < 16 * 2**20, tar
+    with tarfile.open(tmp_path / "packed" / "repro-meta.tar") as meta:
+        assert "teacher-check/results.json" in meta.getnames()
     fresh = tmp_path / "fresh"
     r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     log = (fresh / "logs" / "teacher.log").read_text()
     assert f"resumed from {fresh}/teacher/checkpoints/step-{steps['TEACHER_STEPS']:06d}" in log, log[-2000:]
+
+    # No model leads the prior by 100 points: the check fails, names what failed, and the
+    # stages after it do not run.
+    r = repro(fresh, "teacher-check", "cache", REPRO_TEACHER_MARGIN="100")
+    assert r.returncode != 0, r.stdout[-3000:]
+    assert "the teacher is not 100 points above the prior at T = 32" in r.stderr, r.stderr
+    assert "repro: cache:" not in r.stdout, r.stdout
+    check_log = (fresh / "logs" / "teacher-check.log").read_text()
+    assert "LBHT (teacher) at T = 32:" in check_log and "not more than 100 points above" in check_log, check_log
 
 
 def test_calibrate_counts_teacher_steps_at_the_curriculum_mean_length(tmp_path):
