@@ -7,6 +7,8 @@
 #include <sstream>
 #include <vector>
 
+#include "launch/mpi_usable.h"
+
 namespace chimera::launch {
 namespace {
 
@@ -17,13 +19,6 @@ std::string host_name() {
   char buf[256] = {0};
   if (gethostname(buf, sizeof(buf) - 1) != 0) return "?";
   return buf;
-}
-
-bool mpi_usable() {
-  int initialized = 0, finalized = 0;
-  MPI_Initialized(&initialized);
-  MPI_Finalized(&finalized);
-  return initialized && !finalized;
 }
 
 }  // namespace

@@ -2,15 +2,10 @@
 
 #include <climits>
 
+#include "launch/mpi_usable.h"
+
 namespace chimera::launch {
 namespace {
-
-bool mpi_alive() {
-  int initialized = 0, finalized = 0;
-  MPI_Initialized(&initialized);
-  MPI_Finalized(&finalized);
-  return initialized && !finalized;
-}
 
 // MPI has no half types and no MAX on bools: those travel as float / uint8.
 torch::ScalarType wire_type(torch::ScalarType t) {
@@ -86,7 +81,7 @@ class MpiCommunicator::MpiWork : public Work {
 };
 
 MpiCommunicator::MpiCommunicator(MPI_Comm parent, const CommunicatorOptions& options, bool peer_queries) {
-  TORCH_CHECK(mpi_alive(), "MpiCommunicator: MPI is not initialized");
+  TORCH_CHECK(mpi_usable(), "MpiCommunicator: MPI is not initialized");
   MPI_Comm_dup(parent, &comm_);
   MPI_Comm_set_errhandler(comm_, MPI_ERRORS_RETURN);
   MPI_Comm_rank(comm_, &rank_);
@@ -113,7 +108,7 @@ void MpiCommunicator::shutdown() {
   cv_.notify_all();
   if (worker_.joinable()) worker_.join();
   if (watchdog_) watchdog_->stop();
-  if (mpi_alive()) {
+  if (mpi_usable()) {
     if (comm_ != MPI_COMM_NULL) MPI_Comm_free(&comm_);
     if (peer_comm_ != MPI_COMM_NULL) MPI_Comm_free(&peer_comm_);
   }

@@ -5,15 +5,10 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #include <c10/cuda/CUDAGuard.h>
 
+#include "launch/mpi_usable.h"
+
 namespace chimera::launch {
 namespace {
-
-bool mpi_alive() {
-  int initialized = 0, finalized = 0;
-  MPI_Initialized(&initialized);
-  MPI_Finalized(&finalized);
-  return initialized && !finalized;
-}
 
 ncclDataType_t nccl_type(torch::ScalarType t) {
   switch (t) {
@@ -91,7 +86,7 @@ void NcclCommunicator::shutdown() {
     ncclCommDestroy(comm_);
     comm_ = nullptr;
   }
-  if (peer_comm_ != MPI_COMM_NULL && mpi_alive()) MPI_Comm_free(&peer_comm_);
+  if (peer_comm_ != MPI_COMM_NULL && mpi_usable()) MPI_Comm_free(&peer_comm_);
   peer_comm_ = MPI_COMM_NULL;
 }
 
