@@ -4,6 +4,7 @@
 
 #include "checkpoints/checkpoint.h"
 #include "checkpoints/checkpoint_store.h"
+#include "data/host_to_device.h"
 #include "data/image_norm.h"
 #include "trainer/autocast.h"
 #include "trainer/model_factory.h"
@@ -17,7 +18,9 @@ torch::Tensor bottleneck_at_ends(models::TeacherModel& teacher, const torch::Ten
   // (N * B, e_N, D): prefix n of every sample, padded to the longest end.
   const auto prefixes = obs.narrow(1, 0, longest).unsqueeze(0).expand({n, batch, longest, obs.size(2)})
                             .reshape({n * batch, longest, obs.size(2)});
-  auto lengths = torch::tensor(ends, torch::kInt64).repeat_interleave(batch).to(obs.device());
+  // Through pinned memory: a blocking copy from pageable memory would synchronise the host with
+  // the GPU once per live-teacher step.
+  const auto lengths = data::to_device_async(torch::tensor(ends, torch::kInt64).repeat_interleave(batch), obs.device());
   const auto bottleneck = teacher->bottleneck(prefixes, lengths);  // (N * B, S, E)
   return bottleneck.view({n, batch, bottleneck.size(1), bottleneck.size(2)});
 }
