@@ -7,8 +7,8 @@
 # trained in ROOT/history on the teacher's schedule ("teacher+history" runs both at once).
 # chimera@W is Chimera at distill.weight (lambda) W in ROOT/chimera-lambda-W, beside the config's
 # lambda in ROOT/chimera: a lambda sweep, e.g. "chimera+chimera@0.01+kinaema" runs three at once.
-# teacher-check evaluates the teacher (and History Transformer) on REPRO_CHECK_EPISODES (50)
-# held-out val scenes at distill.max_len and fails, stopping the stages after it, unless each is
+# teacher-check evaluates the teacher on REPRO_CHECK_EPISODES (50) held-out val scenes at
+# distill.max_len and fails, stopping the stages after it, unless it is more than
 # REPRO_TEACHER_MARGIN (5) points above the observation-blind prior at 2m/90 (prior_baseline.py).
 # eval and pack take every run the root holds.
 # Every training stage resumes from its latest checkpoint and stops cleanly (exit 75) after
@@ -104,19 +104,20 @@ teacher_stage() {  # NAME [KEY=VALUE...]: a history model (LBHT or History Trans
     "$(from_steps_env train.length_ramp_steps TEACHER_RAMP_STEPS)" "$@"
 }
 
-teacher_check() {  # fails unless the teacher (and History Transformer) beat the prior on held-out scenes
-  # at the student's longest T, the length its cached targets serve: a teacher at the prior would
-  # distil nothing, and caching it wastes the run (docs/results/2026-12-19-cpu-history-vs-lbht).
-  local length runs
+teacher_check() {  # fails unless the teacher beats the prior on held-out scenes at the student's
+  # longest T, the length its cached targets serve: a teacher at the prior distils nothing, and
+  # caching it wastes the run (docs/results/2026-12-19-cpu-history-vs-lbht). The History
+  # Transformer is not checked: no stage after this one needs it.
+  local length
   length=$(config_key distill max_len)
+  [ -d "$root/teacher" ] ||
+    { echo "repro: teacher-check: no teacher in $root (run the teacher stage first)" >&2; return 1; }
   [ -f "$root/data/val.h5" ] ||
     run_logged simulate-val "$chimera" simulate --config "$config" "data.episodes=${REPRO_CHECK_EPISODES:-50}" \
       "data.episode_length=$length" "${extra[@]}" data.split=val "data.out=$root/data/val.h5" || return
-  runs=$(for run in teacher history; do [ -d "$root/$run" ] && echo "$root/$run"; done | paste -sd, -)
-  [ -n "$runs" ] || { echo "repro: teacher-check: no teacher in $root (run the teacher stage first)" >&2; return 1; }
   run_logged teacher-check-eval "$chimera" eval --config "$config" "${extra[@]}" "${data_keys[@]}" \
     "data.val=$root/data/val.h5" eval.split=val "eval.seq_lens=[$length]" eval.save_predictions=true \
-    "eval.out=$root/teacher-check" "eval.checkpoints=[$runs]" || return
+    "eval.out=$root/teacher-check" "eval.checkpoints=[$root/teacher]" || return
   run_logged teacher-check python3 scripts/prior_baseline.py "$root/teacher-check/predictions.h5" --markdown \
     --gate "${REPRO_TEACHER_MARGIN:-5}" || {
     echo "repro: teacher-check: the teacher is not ${REPRO_TEACHER_MARGIN:-5} points above the prior at T = $length" \

@@ -36,9 +36,9 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache", "chimera+chimera@0.01+kinaema",
               "eval", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
-    # The check evaluated both history models on held-out val scenes at the student's longest T.
+    # The check evaluated the teacher on held-out val scenes at the student's longest T.
     check = json.loads((root / "teacher-check" / "results.json").read_text())
-    assert [m["name"] for m in check["models"]] == ["LBHT (teacher)", "History Transformer"], check["models"]
+    assert [m["name"] for m in check["models"]] == ["LBHT (teacher)"], check["models"]
     assert [row["seq_len"] for row in check["models"][0]["table"]] == [32]
 
     steps = {k: int(v) for k, v in steps_env(root).items()}
