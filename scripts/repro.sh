@@ -68,14 +68,10 @@ stage() {
       for part in "${pids[@]}"; do wait "$part" || rc=$?; done
       return $rc ;;
     data)
-      [ -f "$root/data/train.h5" ] ||
-        run_logged simulate-train "$chimera" simulate --config "$config" "${extra[@]}" data.split=train \
-          "data.out=$root/data/train.h5" || return
+      simulate_split train || return
       # held-out scenes, sequences 4x the student's longest, test-shift motion (25 cm / 10 deg)
-      [ -f "$root/data/test.h5" ] ||
-        run_logged simulate-test "$chimera" simulate --config "$config" data.episodes=100 data.episode_length=800 \
-          data.alt_per_episode=200 data.forward_m=0.25 data.turn_deg=10 "${extra[@]}" data.split=test \
-          "data.out=$root/data/test.h5" ;;
+      simulate_split test data.episodes=100 data.episode_length=800 data.alt_per_episode=200 data.forward_m=0.25 \
+        data.turn_deg=10 ;;
     calibrate) calibrate ;;
     teacher) teacher_stage teacher ;;
     history) teacher_stage history model.teacher.bottleneck=false ;;
@@ -95,6 +91,14 @@ stage() {
   esac
 }
 
+simulate_split() {  # SPLIT [KEY=VALUE...]: ROOT/data/SPLIT.h5 unless it exists (REPRO_OVERRIDES win over the keys)
+  local split=$1
+  shift
+  [ -f "$root/data/$split.h5" ] ||
+    run_logged "simulate-$split" "$chimera" simulate --config "$config" "$@" "${extra[@]}" "data.split=$split" \
+      "data.out=$root/data/$split.h5"
+}
+
 teacher_stage() {  # NAME [KEY=VALUE...]: a history model (LBHT or History Transformer) trained in ROOT/NAME
   local name=$1
   shift
@@ -112,9 +116,7 @@ teacher_check() {  # fails unless the teacher beats the prior on held-out scenes
   length=$(config_key distill max_len)
   [ -d "$root/teacher" ] ||
     { echo "repro: teacher-check: no teacher in $root (run the teacher stage first)" >&2; return 1; }
-  [ -f "$root/data/val.h5" ] ||
-    run_logged simulate-val "$chimera" simulate --config "$config" "data.episodes=${REPRO_CHECK_EPISODES:-50}" \
-      "data.episode_length=$length" "${extra[@]}" data.split=val "data.out=$root/data/val.h5" || return
+  simulate_split val "data.episodes=${REPRO_CHECK_EPISODES:-50}" "data.episode_length=$length" || return
   run_logged teacher-check-eval "$chimera" eval --config "$config" "${extra[@]}" "${data_keys[@]}" \
     "data.val=$root/data/val.h5" eval.split=val "eval.seq_lens=[$length]" eval.save_predictions=true \
     "eval.out=$root/teacher-check" "eval.checkpoints=[$root/teacher]" || return

@@ -1,7 +1,8 @@
 """scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
 calibrate -> teacher beside the History Transformer (length curriculum from calibrate's step
-counts) -> teacher-check (against the prior, margin switched off here) -> cache -> Chimera at two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes instead
-of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
+counts) -> teacher-check (against the prior, margin switched off here) -> cache -> Chimera at
+two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes
+instead of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
 import json
 import os
 import re
