@@ -4,6 +4,10 @@
 
 #include <iostream>
 
+#ifdef CHIMERA_HAS_CUDA
+#include <ATen/cuda/CUDAContext.h>
+#endif
+
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/checkpointer.h"
 #include "launch/signals.h"
@@ -63,6 +67,13 @@ torch::Device training_device(const config::TrainConfig& train) {
   }
   if (train.device == "cpu") return torch::Device(torch::kCPU);
   return world.device();
+}
+
+std::string device_name(const torch::Device& device) {
+#ifdef CHIMERA_HAS_CUDA
+  if (device.is_cuda()) return at::cuda::getDeviceProperties(device.index() < 0 ? 0 : device.index())->name;
+#endif
+  return "cpu (" + std::to_string(at::get_num_threads()) + " threads)";
 }
 
 TrainingSession::TrainingSession(const config::Config& config, SessionSetup setup, torch::nn::Module& module,

@@ -105,6 +105,8 @@ EvalResults make_results() {
   r.settings.data_path = "/data/episodes";
   r.settings.episodes = 100;
   r.settings.world_size = 2;
+  r.settings.device = "NVIDIA H100 80GB HBM3";
+  r.settings.precision = "bf16";
   r.settings.seed = 12345678901234ULL;
   r.settings.resolved_config = "eval:\n  seq_lens: [200, 800]\n  quote: \"x|y\"\n";
   // Given out of table order: the report must put the teacher first, Chimera last.
@@ -153,6 +155,24 @@ TEST(EvalReport, ResultsJsonRoundTrips) {
   EXPECT_TRUE(back == r);
   EXPECT_EQ(results_to_json_text(back), results_to_json_text(r));
   EXPECT_NE(read_text(dir / "results.json").find("\"percent\""), std::string::npos);
+  remove_tree(dir);
+}
+
+// Files written before "device" and "precision" were recorded still read, with both empty.
+TEST(EvalReport, ResultsJsonWithoutDeviceOrPrecisionReads) {
+  const auto dir = temp_dir("json_old");
+  auto older = make_results();
+  older.settings.device.clear();
+  older.settings.precision.clear();
+  std::string text = results_to_json_text(make_results());
+  for (const std::string key : {"\"device\": \"NVIDIA H100 80GB HBM3\",", "\"precision\": \"bf16\","}) {
+    const auto at = text.find(key);
+    ASSERT_NE(at, std::string::npos) << key;
+    text.erase(at, key.size());
+  }
+  std::ofstream((dir / "results.json").string()) << text;
+  EXPECT_TRUE(read_results_json((dir / "results.json").string()) == older);
+  EXPECT_EQ(report_markdown(older).find(" (student rollout in"), std::string::npos);
   remove_tree(dir);
 }
 
@@ -205,6 +225,7 @@ TEST(EvalReport, MarkdownTableLaidOutLikeTable1) {
   EXPECT_LT(md.find("| Kinaema | no"), md.find("| Chimera (ours) | no"));
   for (const auto& f : figure_specs()) EXPECT_NE(md.find(std::string("](figures/") + f.file + ")"), std::string::npos);
   EXPECT_NE(md.find("- Kinaema: query age, encoded length, accuracy matrix, N_t, token change"), std::string::npos);
+  EXPECT_NE(md.find(" on NVIDIA H100 80GB HBM3 (student rollout in bf16)."), std::string::npos) << md;
 }
 
 TEST(EvalReport, MemorySizeInThePapersStyle) {

@@ -231,5 +231,46 @@ TEST_F(EvalRunner, EveryModelAnswersFromItsPrefixOnly) {
   for (size_t m = 0; m < 3; ++m) EXPECT_GT(compared[m], 8) << t.model_names[m];
 }
 
+TEST_F(EvalRunner, RecordsTheDeviceAndRolloutPrecision) {
+  const EvalResults r = run_evaluation(tiny({"train.device=cpu", "eval.episodes=1"}));
+  EXPECT_EQ(r.settings.precision, "fp32");  // auto on the CPU: train.bf16 is a GPU setting
+  EXPECT_EQ(r.settings.device.rfind("cpu (", 0), 0u) << r.settings.device;
+  EXPECT_NE(report_markdown(r, "figures").find(" on " + r.settings.device + " (student rollout in fp32)"),
+            std::string::npos);
+  try {
+    run_evaluation(tiny({"train.device=cpu", "eval.episodes=1", "eval.precision=bf16"}));
+    FAIL() << "expected an error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("eval.precision=bf16"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("CPU"), std::string::npos) << e.what();
+  }
+}
+
+// On GPU, eval.precision=fp32 keeps the student rollout in fp32; bf16 (what auto picks with
+// train.bf16) rolls it out on a bf16 copy: same queries, answers within bf16's error.
+TEST_F(EvalRunner, Bf16RolloutAnswersLikeTheFp32One_CUDA) {
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  const std::string student = "eval.checkpoints=[" + (g_dir / "student").string() + "]";
+  auto answers = [&](const std::string& precision) {
+    const auto out = g_dir / ("eval-" + precision);
+    const EvalResults r = run_evaluation(tiny({student, "eval.episodes=2", "eval.save_predictions=true",
+                                               "eval.precision=" + precision, "eval.out=" + out.string()}));
+    EXPECT_EQ(r.settings.precision, precision);
+    EXPECT_EQ(r.settings.device.rfind("cpu", 0), std::string::npos) << r.settings.device;
+    return read_predictions((out / "predictions.h5").string());
+  };
+  const PredictionsTable fp32 = answers("fp32");
+  const PredictionsTable bf16 = answers("bf16");
+  ASSERT_EQ(fp32.rows(), bf16.rows());
+  ASSERT_GT(fp32.rows(), 0u);
+  double worst = 0;
+  for (size_t i = 0; i < fp32.rows(); ++i) {
+    ASSERT_EQ(fp32.query_step[i], bf16.query_step[i]);
+    for (int k = 0; k < 3; ++k)
+      worst = std::max(worst, static_cast<double>(std::abs(fp32.pred_translation[3 * i + k] - bf16.pred_translation[3 * i + k])));
+  }
+  EXPECT_LT(worst, 0.05) << "largest translation difference, metres";
+}
+
 }  // namespace
 }  // namespace chimera::trainer

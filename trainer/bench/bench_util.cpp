@@ -46,13 +46,6 @@ c10::Device bench_device(const BenchArgs& args) {
   return trainer::training_device(args.config.train);
 }
 
-std::string device_name(const c10::Device& device) {
-#ifdef CHIMERA_HAS_CUDA
-  if (device.is_cuda()) return at::cuda::getDeviceProperties(device.index() < 0 ? 0 : device.index())->name;
-#endif
-  return "cpu (" + std::to_string(at::get_num_threads()) + " threads)";
-}
-
 bool uses_bf16(const BenchArgs& args, const c10::Device& device) { return args.config.train.bf16 && device.is_cuda(); }
 
 void synchronize(const c10::Device& device) {
@@ -121,7 +114,7 @@ std::string sdpa_kernel_for(const c10::Device& device, bool bf16, int64_t batch,
 
 Record& add_record(Report& report, const std::string& case_name, const BenchArgs& args, const c10::Device& device) {
   return report.add(case_name)
-      .set("device", device_name(device))
+      .set("device", trainer::device_name(device))
       .set("dtype", std::string(uses_bf16(args, device) ? "bf16-autocast" : "float32"))
       .set("repeats", int64_t{args.repeats})
       .set("warmup", int64_t{args.warmup});

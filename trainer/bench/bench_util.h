@@ -35,8 +35,6 @@ namespace chimera::bench {
 // args.device ("cpu" | "cuda"), else train.device (auto = CUDA when available); initialises
 // launch::World either way.
 c10::Device bench_device(const BenchArgs& args);
-// "NVIDIA H100 80GB HBM3" on CUDA, "cpu (N threads)" on CPU.
-std::string device_name(const c10::Device& device);
 // Whether the models run under bf16 autocast: train.bf16 on a CUDA device.
 bool uses_bf16(const BenchArgs& args, const c10::Device& device);
 void synchronize(const c10::Device& device);

@@ -19,6 +19,9 @@ struct EvalConfig {
   int64_t episodes = 0;  // 0 = all
   bool save_predictions = false;
   std::string out = "runs/eval";
+  // The student rollout's weights: auto = a bf16 copy on GPU when train.bf16 (the default),
+  // fp32 elsewhere; fp32 = full precision on GPU too (e.g. to check a bf16 result).
+  std::string precision = "auto";  // auto | fp32 | bf16
 
   template <class V>
   void visit(V& v) {
@@ -29,6 +32,7 @@ struct EvalConfig {
     v.field("episodes", episodes, "episodes to evaluate (0 = all)");
     v.field("save_predictions", save_predictions, "write predictions.h5");
     v.field("out", out, "output directory");
+    v.field("precision", precision, "auto|fp32|bf16: the student rollout's weights on GPU");
   }
   void validate(const Validator& c) const {
     c.one_of("split", split, {"train", "val", "test"});
@@ -36,6 +40,7 @@ struct EvalConfig {
     for (int64_t t : seq_lens) c.require(t > 0, "seq_lens", "entries must be > 0", t);
     c.one_of("queries", queries, {"alt", "observed"});
     c.non_negative("episodes", episodes);
+    c.one_of("precision", precision, {"auto", "fp32", "bf16"});
   }
 };
 

@@ -143,7 +143,8 @@ bool ModelResult::operator==(const ModelResult& o) const {
 
 bool EvalSettings::operator==(const EvalSettings& o) const {
   return split == o.split && data_path == o.data_path && seq_lens == o.seq_lens && query_kind == o.query_kind &&
-         episodes == o.episodes && world_size == o.world_size && seed == o.seed &&
+         episodes == o.episodes && world_size == o.world_size && device == o.device &&
+         precision == o.precision && seed == o.seed &&
          resolved_config == o.resolved_config;
 }
 

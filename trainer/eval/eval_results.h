@@ -144,6 +144,8 @@ struct EvalSettings {
   std::string query_kind = "alternative"; // "alternative" | "observed"
   int64_t episodes = 0;                   // episodes per sequence length
   int64_t world_size = 1;                 // ranks that ran the evaluation
+  std::string device;                     // e.g. "NVIDIA H100 80GB HBM3", "cpu (2 threads)"; "" = not recorded
+  std::string precision;                  // the student rollout's weights: "fp32" | "bf16"; "" = not recorded
   uint64_t seed = 0;
   std::string resolved_config;            // the resolved config (YAML text)
   bool operator==(const EvalSettings& o) const;

@@ -36,9 +36,9 @@ struct LoadedModel {
   models::TeacherModel teacher{nullptr};
   models::StudentModel student{nullptr};
   // The student's recurrent rollout: one CUDA graph per step on GPU (launch-free replay),
-  // the same eager update elsewhere. On GPU with train.bf16 (the default) the rollout runs on a
-  // bf16 copy of the weights (models/inference_copy.h) and returns fp32 memories; the rest of
-  // eval (frame encoding, decoding) stays fp32. train.bf16=false: fp32 throughout.
+  // the same eager update elsewhere. With bf16 (eval.precision, see rollout_in_bf16) the rollout
+  // runs on a bf16 copy of the weights (models/inference_copy.h) and returns fp32 memories; the
+  // rest of eval (frame encoding, decoding) stays fp32.
   std::shared_ptr<models::StudentRollout> rollout;
 };
 
@@ -74,12 +74,24 @@ LoadedModel load_model(const std::string& path, const torch::Device& device, boo
     const bool distilled = stored.distill.weight > 0 && student_distillable(stored);
     model.result.kind = distilled ? ModelKind::kChimera : ModelKind::kKinaema;
     model.result.name = student_display_name(stored);
-    model.rollout = std::make_shared<models::StudentRollout>(model.student, device, bf16 && device.is_cuda());
+    model.rollout = std::make_shared<models::StudentRollout>(model.student, device, bf16);
     model.result.memory_values = model.student->memory_values();
   } else {
     throw std::invalid_argument(dir.string() + ": holds neither a teacher nor a student");
   }
   return model;
+}
+
+// eval.precision resolved on this device: auto = train.bf16 on GPU. The bf16 inference copy is
+// GPU only, so an explicit bf16 on CPU is an error rather than a silent fp32 run.
+bool rollout_in_bf16(const config::Config& config, const torch::Device& device) {
+  const std::string& precision = config.eval.precision;
+  if (precision == "fp32") return false;
+  if (precision == "bf16" && !device.is_cuda()) {
+    throw std::invalid_argument("eval.precision=bf16: the bf16 student rollout runs on a GPU only, and this eval "
+                                "runs on the CPU; use eval.precision=auto or fp32");
+  }
+  return precision == "bf16" || (config.train.bf16 && device.is_cuda());
 }
 
 std::vector<int64_t> memory_grid(int64_t length) {
@@ -218,6 +230,9 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
   results.settings.seq_lens = config.eval.seq_lens;
   results.settings.query_kind = observed ? "observed" : "alternative";
   results.settings.world_size = comm->size();
+  results.settings.device = device_name(device);
+  const bool bf16 = rollout_in_bf16(config, device);
+  results.settings.precision = bf16 ? "bf16" : "fp32";
   results.settings.seed = static_cast<uint64_t>(config.train.seed);
   results.settings.resolved_config = config::to_yaml(config);
 
@@ -227,7 +242,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
   std::vector<LoadedModel> loaded;
   std::vector<std::string> names;
   for (const std::string& path : config.eval.checkpoints) {
-    loaded.push_back(load_model(path, device, config.train.bf16, longest));
+    loaded.push_back(load_model(path, device, bf16, longest));
     names.push_back(loaded.back().result.name);
   }
   names = unique_display_names(names, config.eval.checkpoints);

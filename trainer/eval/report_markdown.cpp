@@ -125,6 +125,8 @@ std::string report_markdown(const EvalResults& r, const std::string& figures_dir
      << " queries, " << r.settings.episodes << " episodes per sequence length";
   if (!r.created_utc.empty()) md << "; evaluated " << r.created_utc;
   if (!r.chimera_version.empty()) md << " with chimera " << r.chimera_version;
+  if (!r.settings.device.empty()) md << " on " << cell(r.settings.device);
+  if (!r.settings.precision.empty()) md << " (student rollout in " << r.settings.precision << ")";
   md << ". A query is correct when its translation error is below d metres and its rotation error below a degrees.\n\n";
 
   // Table 1: pipe tables have one header row, so the column group (sequence

@@ -4,7 +4,8 @@
 //   "chimera_version": "0.1.0", "created_utc": "2025-01-01T00:00:00Z",
 //   "thresholds": [{"name": "1m_10deg", "metres": 1.0, "degrees": 10.0}, ...],   // = kThresholds
 //   "settings": {"split", "data_path", "seq_lens": [200, 800], "query_kind", "episodes",
-//                "world_size", "seed", "resolved_config"},
+//                "world_size", "device", "precision", "seed", "resolved_config"},
+//                ("device" and "precision" are newer: files without them read as "")
 //   "models": [{
 //     "name", "kind": "teacher|history|chimera|kinaema", "checkpoint": {"path", "sha256"}, "memory_values",
 //     "table": [{"seq_len": 200, "accuracy": ACC}, ...],
@@ -178,6 +179,8 @@ std::string results_to_json_text(const EvalResults& r) {
         {"query_kind", s.query_kind},
         {"episodes", s.episodes},
         {"world_size", s.world_size},
+        {"device", s.device},
+        {"precision", s.precision},
         {"seed", s.seed},
         {"resolved_config", s.resolved_config}}},
       {"models", models},
@@ -207,6 +210,8 @@ EvalResults results_from_json_text(const std::string& text, const std::string& o
     r.settings.query_kind = s.at("query_kind").get<std::string>();
     r.settings.episodes = s.at("episodes").get<int64_t>();
     r.settings.world_size = s.at("world_size").get<int64_t>();
+    r.settings.device = s.value("device", std::string());
+    r.settings.precision = s.value("precision", std::string());
     r.settings.seed = s.at("seed").get<uint64_t>();
     r.settings.resolved_config = s.at("resolved_config").get<std::string>();
     const auto& models = j.at("models");
