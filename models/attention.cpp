@@ -23,6 +23,17 @@ torch::Tensor combined_attention_mask(const AttentionMask& mask, int64_t lq, int
   return m;
 }
 
+void select_attention_kernels(const std::string& choice) {
+  TORCH_CHECK(choice == "flash" || choice == "auto" || choice == "math",
+              "attention kernels must be flash, auto or math, got '", choice, "'");
+  auto& context = at::globalContext();
+  const bool fused = choice != "math";
+  context.setSDPUseFlash(fused);
+  context.setSDPUseMemEfficient(fused);
+  context.setSDPUseCuDNN(choice == "auto");
+  context.setSDPUseMath(true);  // the fallback for inputs no fused kernel takes (e.g. fp32 masks on CPU)
+}
+
 torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
                         const AttentionMask& mask, double dropout_p) {
   TORCH_CHECK(q.dim() == 4 && k.dim() == 4 && v.dim() == 4, "attention: q, k, v must be (N, H, L, Dh), got ",

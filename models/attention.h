@@ -28,4 +28,14 @@ torch::Tensor attention(const torch::Tensor& q, const torch::Tensor& k, const to
 torch::Tensor combined_attention_mask(const AttentionMask& mask, int64_t lq, int64_t lk,
                                       const torch::Device& device);
 
+// The SDPA kernels `attention` may use, for the whole process (at::globalContext's switches;
+// config key train.attention_kernel):
+//   "flash": flash attention where it applies (bf16/fp16 on GPU, no mask or a causal one), else
+//            the memory-efficient kernel, else math. cuDNN's kernel is off: it builds a cuDNN graph
+//            for every new input shape (hundreds of ms each), and variable T (the teacher's
+//            T ~ U[min_len, max_len], eval's prefixes) makes most steps a new shape.
+//   "auto":  PyTorch's own order (cuDNN first on Hopper in PyTorch 2.11).
+//   "math":  the unfused reference kernel only (numerics checks; slow).
+void select_attention_kernels(const std::string& choice);
+
 }  // namespace chimera::models

@@ -12,6 +12,7 @@
 #include "checkpoints/checkpointer.h"
 #include "launch/signals.h"
 #include "launch/world.h"
+#include "models/attention.h"
 #include "monitoring/monitor.h"
 #include "trainer/config/config_diff.h"
 #include "trainer/fused_adamw.h"
@@ -61,6 +62,7 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 torch::Device training_device(const config::TrainConfig& train) {
   auto& world = launch::World::init({/*use_cuda=*/train.device != "cpu"});
+  models::select_attention_kernels(train.attention_kernel);
   if (train.device == "cuda" && !world.device().is_cuda()) {
     throw std::invalid_argument("train.device=cuda but no CUDA device is visible to rank " +
                                 std::to_string(world.rank()));

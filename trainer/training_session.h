@@ -55,7 +55,8 @@ class GradReducer;
 inline constexpr int kRequeueExitCode = 75;
 
 // Initializes the world (once) and returns this rank's device for train.device
-// (auto: its GPU when CUDA sees one, else CPU). Models go there before the session.
+// (auto: its GPU when CUDA sees one, else CPU); selects train.attention_kernel's SDPA kernels.
+// Models go there before the session.
 torch::Device training_device(const config::TrainConfig& train);
 // "NVIDIA H100 80GB HBM3" on CUDA, "cpu (N threads)" on CPU: what results and benchmarks record.
 std::string device_name(const torch::Device& device);

@@ -86,6 +86,44 @@ TEST_F(AttentionTest, ExplicitAllowedMaskMatchesFormula) {
   EXPECT_TRUE(torch::allclose(attention(q, k, v, mask), reference(q, k, v, allowed.unsqueeze(1)), 1e-10, 1e-12));
 }
 
+// Puts the process-wide SDPA switches back as they were.
+struct SavedSdpSwitches {
+  at::Context& c = at::globalContext();
+  const bool flash = c.userEnabledFlashSDP(), mem = c.userEnabledMemEfficientSDP(), math = c.userEnabledMathSDP(),
+             cudnn = c.userEnabledCuDNNSDP();
+  ~SavedSdpSwitches() {
+    c.setSDPUseFlash(flash);
+    c.setSDPUseMemEfficient(mem);
+    c.setSDPUseMath(math);
+    c.setSDPUseCuDNN(cudnn);
+  }
+};
+
+TEST(AttentionKernels, SelectionSetsTheSdpaSwitchesAndKeepsTheResult) {
+  SavedSdpSwitches saved;
+  auto& c = at::globalContext();
+  torch::manual_seed(11);
+  const auto q = torch::randn({2, 3, 7, 8}), k = torch::randn({2, 3, 9, 8}), v = torch::randn({2, 3, 9, 8});
+  auto choice = [&] { return static_cast<at::SDPBackend>(at::_fused_sdp_choice(q, k, v, {}, 0.0, false)); };
+
+  select_attention_kernels("flash");
+  EXPECT_TRUE(c.userEnabledFlashSDP() && c.userEnabledMemEfficientSDP() && c.userEnabledMathSDP());
+  EXPECT_FALSE(c.userEnabledCuDNNSDP());
+  EXPECT_EQ(choice(), at::SDPBackend::flash_attention);  // the CPU's fused kernel
+  const auto fused = attention(q, k, v);
+
+  select_attention_kernels("math");
+  EXPECT_FALSE(c.userEnabledFlashSDP() || c.userEnabledMemEfficientSDP() || c.userEnabledCuDNNSDP());
+  EXPECT_EQ(choice(), at::SDPBackend::math);
+  const auto math = attention(q, k, v);
+  EXPECT_TRUE(torch::allclose(fused, math, 1e-5, 1e-6)) << (fused - math).abs().max().item<float>();
+
+  select_attention_kernels("auto");
+  EXPECT_TRUE(c.userEnabledFlashSDP() && c.userEnabledMemEfficientSDP() && c.userEnabledMathSDP() &&
+              c.userEnabledCuDNNSDP());
+  EXPECT_THROW(select_attention_kernels("cudnn"), c10::Error);
+}
+
 TEST(SelfAttentionModule, MatchesManualHeads) {
   torch::manual_seed(3);
   SelfAttention attn(SelfAttentionOptions{8, 2, true});

@@ -122,13 +122,21 @@ TEST(Sdpa, FlashKernelEqualsMath_CUDA) {
   const auto f = torch::TensorOptions().device(torch::kCUDA).dtype(torch::kBFloat16);
   const auto q = torch::randn({2, 24, 220, 128}, f), k = torch::randn({2, 24, 220, 128}, f),
              v = torch::randn({2, 24, 220, 128}, f);
-  // Unmasked bf16 attention picks a fused kernel: flash, or cuDNN's, which PyTorch 2.11 prefers
-  // on an H100 for these shapes (seen 2026-12-12); never the math fallback.
-  const int64_t choice = at::_fused_sdp_choice(q, k, v, {}, 0.0, false);
-  EXPECT_TRUE(choice == static_cast<int64_t>(at::SDPBackend::flash_attention) ||
-              choice == static_cast<int64_t>(at::SDPBackend::cudnn_attention))
-      << "SDPA chose backend " << choice;
   SdpBackends backends;
+  // PyTorch's own order prefers cuDNN's kernel on an H100 for these shapes (seen 2026-12-12);
+  // train.attention_kernel=flash (the default) gets flash for unmasked and causal attention,
+  // and the memory-efficient kernel, not cuDNN's, with a key-padding mask.
+  select_attention_kernels("flash");
+  EXPECT_EQ(at::_fused_sdp_choice(q, k, v, {}, 0.0, false), static_cast<int64_t>(at::SDPBackend::flash_attention));
+  EXPECT_EQ(at::_fused_sdp_choice(q, k, v, {}, 0.0, true), static_cast<int64_t>(at::SDPBackend::flash_attention));
+  AttentionMask padded;
+  padded.key_valid = torch::ones({2, 220}, torch::TensorOptions().dtype(torch::kBool).device(torch::kCUDA));
+  padded.key_valid.narrow(1, 200, 20).fill_(false);
+  // As scaled_dot_product_attention hands it on: an additive bias in q's dtype.
+  const auto allowed = combined_attention_mask(padded, 220, 220, q.device());
+  const auto bias = torch::zeros(allowed.sizes(), f).masked_fill(allowed.logical_not(), -INFINITY);
+  EXPECT_EQ(at::_fused_sdp_choice(q, k, v, bias, 0.0, false),
+            static_cast<int64_t>(at::SDPBackend::efficient_attention));
   backends.only(at::SDPBackend::flash_attention);
   const auto flash = attention(q, k, v);
   AttentionMask causal;

@@ -26,6 +26,7 @@
 
 #include "launch/local_communicator.h"
 #include "launch/world.h"
+#include "models/attention.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/optimizer.h"
 #include "trainer/training_session.h"
@@ -37,6 +38,7 @@ namespace chimera::bench {
 c10::Device bench_device(const BenchArgs& args) {
   // The world exists whichever way the device is chosen: cases that build communicators need it.
   launch::World::init({/*use_cuda=*/args.device == "cuda" || (args.device.empty() && args.config.train.device != "cpu")});
+  if (!args.device.empty()) models::select_attention_kernels(args.config.train.attention_kernel);
   if (args.device == "cpu") return c10::Device(c10::kCPU);
   if (args.device == "cuda") {
     if (!torch::cuda::is_available()) throw std::runtime_error("bench --device cuda: no CUDA device is available");

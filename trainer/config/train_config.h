@@ -47,6 +47,9 @@ struct TrainConfig {
   // backward whatever activation_checkpointing says (as "full" does). Default off until its
   // *_CUDA tests have run on a GPU (written in a session without one).
   std::string graph_rollout = "off";
+  // SDPA kernels (models/attention.h select_attention_kernels): flash | auto | math. flash (no
+  // cuDNN attention) because cuDNN builds a graph per new shape, and training T varies per step.
+  std::string attention_kernel = "flash";
 
   template <class V>
   void visit(V& v) {
@@ -76,6 +79,9 @@ struct TrainConfig {
     v.field("graph_rollout", graph_rollout,
             "auto|on|off: student training's recurrent updates as CUDA graphs, recomputed in backward (auto = on "
             "CUDA; on = also on CPU, eagerly)");
+    v.field("attention_kernel", attention_kernel,
+            "flash|auto|math: SDPA kernels (flash = flash / memory-efficient, no cuDNN: it rebuilds per shape; auto "
+            "= PyTorch's order; math = unfused reference)");
   }
   void validate(const Validator& c) const {
     c.positive("min_len", min_len);
@@ -97,6 +103,7 @@ struct TrainConfig {
     c.one_of("activation_checkpointing", activation_checkpointing, {"none", "encoder", "full"});
     c.positive("recompute_chunk", recompute_chunk);
     c.one_of("graph_rollout", graph_rollout, {"auto", "on", "off"});
+    c.one_of("attention_kernel", attention_kernel, {"flash", "auto", "math"});
   }
 };
 
