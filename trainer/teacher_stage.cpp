@@ -13,6 +13,18 @@
 
 namespace chimera::trainer {
 
+data::BatchOptions teacher_batch_options(const config::Config& config) {
+  data::BatchOptions options;
+  options.min_len = config.train.min_len;
+  options.max_len = config.train.max_len;
+  options.length_ramp_batches = config.train.length_ramp_steps;
+  options.length_hold_batches = config.train.length_hold_steps;
+  options.segments = 1;  // queries at the end of the prefix
+  options.observed_queries = config.train.queries / 2;
+  options.alt_queries = config.train.queries - config.train.queries / 2;
+  return options;
+}
+
 int run_teacher_training(const config::Config& config, const StageOptions& options) {
   const std::filesystem::path run_dir = config.train.out;
   auto dataset = open_split(config, "train");
@@ -24,17 +36,9 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   prepare_run_dir(config, run_dir, options.print_config);
 
   const data::SamplerState start = resume_with_sampler(session);
-  data::BatchOptions batch_options;
-  batch_options.min_len = config.train.min_len;
-  batch_options.max_len = config.train.max_len;
-  batch_options.length_ramp_batches = config.train.length_ramp_steps;
-  batch_options.length_hold_batches = config.train.length_hold_steps;
-  batch_options.segments = 1;  // queries at the end of the prefix
-  batch_options.observed_queries = config.train.queries / 2;
-  batch_options.alt_queries = config.train.queries - config.train.queries / 2;
   data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
                                                     session.world_size()),
-                           batch_options, loader_options(config), start);
+                           teacher_batch_options(config), loader_options(config), start);
 
   const torch::Device device = session.device();
   const int64_t patch = config.model.encoder.patch_size;

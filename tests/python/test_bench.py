@@ -260,3 +260,27 @@ def test_a_case_failing_part_way_prints_what_it_measured_and_the_error(tmp_path)
 def test_reference_refuses_other_cases():
     r = run_chimera("bench", "scaling", "--config", TINY, "--device", "cpu", "--reference")
     assert r.returncode == 2 and "--reference" in r.stderr
+
+
+def test_loader_counts_every_byte_of_the_teachers_batches(tmp_path):
+    """`bench loader` times the teacher's loader on data.train. With T fixed (min_len = max_len =
+    20) a tiny sequence is 20 frames of 28 x 28 x 3 bytes, 20 x 7 odometry and 20 x 7 pose floats,
+    and 4 query images: 57 568 bytes, so MB/s over sequences/s must be that."""
+    train = tmp_path / "train.h5"
+    r = run_chimera("simulate", "--config", TINY, "data.split=train", f"data.out={train}", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    records = bench("loader", f"data.train={train}", "train.min_len=20", "train.max_len=20")
+    assert {rec["threads"] for rec in records} >= {1}  # 1, 2, 4 ... cores, and data.loader_threads
+    for rec in records:
+        assert rec["case"] == "loader" and rec["device"] == "cpu" and rec["median_ms"] > 0
+        assert rec["batch"] == 4 and rec["min_len"] == rec["max_len"] == 20
+        # The JSON has 6 significant digits.
+        assert rec["frames_per_s"] / rec["seq_per_s"] == pytest.approx(20, rel=2e-5)
+        per_sequence = 20 * (28 * 28 * 3 + 2 * 7 * 4) + 4 * 28 * 28 * 3
+        assert rec["MB_per_s"] * 1e6 / rec["seq_per_s"] == pytest.approx(per_sequence, rel=2e-5)
+
+
+def test_loader_names_a_missing_train_file(tmp_path):
+    r = run_chimera("bench", "loader", "--config", TINY, f"data.train={tmp_path}/none.h5", "--json")
+    assert r.returncode != 0
+    assert f"data.train: {tmp_path}/none.h5 does not exist" in r.stderr

@@ -68,6 +68,7 @@ double median(std::vector<double> samples);
 
 // The cases; each appends its records to the report.
 void bench_simulate(const BenchArgs& args, Report& report);
+void bench_loader(const BenchArgs& args, Report& report);  // the teacher's batch loader on data.train
 // Model benchmarks (trainer/bench/bench_<case>.cpp; shared helpers in bench_util.h).
 void bench_student_step(const BenchArgs& args, Report& report);
 void bench_teacher_train(const BenchArgs& args, Report& report);

@@ -32,6 +32,7 @@ using CaseFn = std::function<void(const bench::BenchArgs&, bench::Report&)>;
 const std::map<std::string, CaseFn>& cases() {
   static const std::map<std::string, CaseFn> table = {
       {"simulate", bench::bench_simulate},
+      {"loader", bench::bench_loader},
       {"cache", bench::bench_cache},
       {"student-step", bench::bench_student_step},
       {"teacher-train", bench::bench_teacher_train},
