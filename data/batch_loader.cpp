@@ -1,5 +1,7 @@
 #include "data/batch_loader.h"
 
+#include <ATen/Parallel.h>
+
 #include <chrono>
 
 #include "data/rng.h"
@@ -30,6 +32,8 @@ BatchLoader::BatchLoader(std::shared_ptr<EpisodeDataset> dataset, SamplerOptions
   TORCH_CHECK(options_.threads >= 1 && options_.prefetch >= 1, "BatchLoader: threads and prefetch must be >= 1");
   TORCH_CHECK(!options_.pin_memory || torch::cuda::is_available(), "BatchLoader: pin_memory needs a CUDA device");
   sampler_.batch(start_);  // validates the start state
+  // Settle the caller's intra-op thread count before a worker lowers the process default (work()).
+  at::get_num_threads();
   for (int64_t t = 0; t < options_.threads; ++t) workers_.emplace_back([this] { work(); });
 }
 
@@ -43,6 +47,11 @@ BatchLoader::~BatchLoader() {
 }
 
 void BatchLoader::work() {
+  // The workers are the loader's parallelism. Their own torch ops (copies, stacking, pinning)
+  // stay on the worker: otherwise each one forks an OpenMP team of every core, `threads` teams
+  // oversubscribe the machine, spin, and hold the HDF5 lock while descheduled. (This also
+  // becomes the default of threads started later; the trainer's thread has settled its own.)
+  at::set_num_threads(1);
   for (;;) {
     int64_t k;
     {

@@ -1,7 +1,12 @@
 #include <gtest/gtest.h>
 
+#include <ATen/Parallel.h>
+
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <thread>
 
 #include "data/batch_loader.h"
 #include "data/host_to_device.h"
@@ -306,6 +311,32 @@ TEST_F(BatchTest, LoaderBatchNormalizedOnDeviceEqualsTheOldFloatPath) {
 TEST_F(BatchTest, LoaderSurfacesDataErrors) {
   auto missing = std::make_shared<EpisodeDataset>(dir_ + "/nope.h5");
   EXPECT_THROW(missing->num_episodes(), DataError);
+}
+
+// The loader's workers run their torch ops on one thread each (no OpenMP team per worker), and
+// the thread that made the loader keeps its intra-op thread count even if it had not used it yet.
+// In a fresh process (threadsafe death-test style re-executes the binary for this test alone):
+// earlier loaders in this one have already lowered the default that new threads start from.
+TEST_F(BatchTest, LoaderWorkersLeaveTheCallersIntraOpThreadsAlone) {
+  if (std::thread::hardware_concurrency() < 2 || std::getenv("OMP_NUM_THREADS"))
+    GTEST_SKIP() << "needs >= 2 cores and no OMP_NUM_THREADS";
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  auto check = [] {
+    int fresh = 0, caller = 0;
+    std::thread([&] { fresh = at::get_num_threads(); }).join();  // what a new thread starts with
+    std::thread([&] {
+      LoaderOptions lo;
+      lo.threads = 2;
+      BatchLoader loader(dataset_, sampler(2, 1), BatchOptions{}, lo);
+      for (int k = 0; k < 3; ++k) loader.next();
+      caller = at::get_num_threads();  // this thread's first use: after the workers started
+    }).join();
+    int after = 0;  // the workers' setting, visible as the default of threads started after them
+    std::thread([&] { after = at::get_num_threads(); }).join();
+    std::fprintf(stderr, "fresh thread %d, loader's caller %d, thread after the workers %d\n", fresh, caller, after);
+    std::exit(fresh > 1 && caller == fresh && after == 1 ? 0 : 1);
+  };
+  EXPECT_EXIT(check(), ::testing::ExitedWithCode(0), "");
 }
 
 }  // namespace
