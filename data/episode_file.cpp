@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "data/direct_frames.h"
 #include "data/episode_schema.h"
 
 namespace chimera::data {
@@ -31,8 +32,17 @@ EpisodeFile::EpisodeFile(std::string path, int64_t chunk_cache_mb)
 
 EpisodeFile::~EpisodeFile() {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
+  direct_rgb_.reset();
+  direct_alt_.reset();
   datasets_.clear();
   file_.reset();
+}
+
+bool EpisodeFile::reads_images_directly() {
+  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  hdf5_quiet();
+  if (!opened_) open_locked();
+  return direct_rgb_ && direct_alt_;
 }
 
 const EpisodeFileInfo& EpisodeFile::info() {
@@ -142,6 +152,8 @@ void EpisodeFile::open_locked() {
       throw DataError(path_ + ": " + schema::kEpisodeLength + "[" + std::to_string(i) + "] = " + std::to_string(len) +
                       " is outside [1, " + sT + "] (the length of frames/rgb)");
   }
+  direct_rgb_ = DirectFrames::probe(f, dataset(schema::kFramesRgb), path_, schema::kFramesRgb);
+  if (A > 0) direct_alt_ = DirectFrames::probe(f, dataset(schema::kAltRgb), path_, schema::kAltRgb);
   opened_ = true;
 }
 
@@ -177,7 +189,7 @@ void EpisodeFile::read_rows(const char* name, hid_t mem_type, int64_t e, const s
 }
 
 torch::Tensor EpisodeFile::read_rgb(int64_t e, int64_t start, int64_t count) {
-  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  std::unique_lock<std::mutex> lock(hdf5_mutex());
   hdf5_quiet();
   if (!opened_) open_locked();
   check_episode(e);
@@ -188,13 +200,20 @@ torch::Tensor EpisodeFile::read_rgb(int64_t e, int64_t start, int64_t count) {
                     std::to_string(len));
   const auto S = info_.image_size;
   auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
+  if (direct_rgb_) {
+    lock.unlock();
+    std::vector<int64_t> rows(count);
+    for (int64_t k = 0; k < count; ++k) rows[k] = start + k;
+    direct_rgb_->read(e, rows, out.data_ptr<uint8_t>());
+    return out;
+  }
   read_range(schema::kFramesRgb, H5T_NATIVE_UINT8, e, start, count,
              {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3}, out.data_ptr());
   return out;
 }
 
 torch::Tensor EpisodeFile::read_rgb_at(int64_t e, const std::vector<int64_t>& steps) {
-  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  std::unique_lock<std::mutex> lock(hdf5_mutex());
   hdf5_quiet();
   if (!opened_) open_locked();
   check_episode(e);
@@ -204,6 +223,11 @@ torch::Tensor EpisodeFile::read_rgb_at(int64_t e, const std::vector<int64_t>& st
                       std::to_string(e));
   const auto S = info_.image_size;
   auto out = torch::empty({static_cast<int64_t>(steps.size()), S, S, 3}, torch::kUInt8);
+  if (direct_rgb_) {
+    lock.unlock();
+    direct_rgb_->read(e, steps, out.data_ptr<uint8_t>());
+    return out;
+  }
   read_rows(schema::kFramesRgb, H5T_NATIVE_UINT8, e, steps, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
             out.data_ptr());
   return out;
@@ -230,7 +254,7 @@ torch::Tensor EpisodeFile::read_odometry(int64_t e) {
 }
 
 torch::Tensor EpisodeFile::read_alt_rgb_at(int64_t e, const std::vector<int64_t>& indices) {
-  std::lock_guard<std::mutex> lock(hdf5_mutex());
+  std::unique_lock<std::mutex> lock(hdf5_mutex());
   hdf5_quiet();
   if (!opened_) open_locked();
   check_episode(e);
@@ -239,6 +263,11 @@ torch::Tensor EpisodeFile::read_alt_rgb_at(int64_t e, const std::vector<int64_t>
       throw DataError(path_ + ": " + schema::kAltRgb + ": view " + std::to_string(a) + " out of range");
   const auto S = info_.image_size;
   auto out = torch::empty({static_cast<int64_t>(indices.size()), S, S, 3}, torch::kUInt8);
+  if (direct_alt_) {
+    lock.unlock();
+    direct_alt_->read(e, indices, out.data_ptr<uint8_t>());
+    return out;
+  }
   read_rows(schema::kAltRgb, H5T_NATIVE_UINT8, e, indices, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
             out.data_ptr());
   return out;

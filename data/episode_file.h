@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,8 @@ struct EpisodeFileInfo {
   std::vector<int32_t> lengths;       // episodes/length
   std::vector<int64_t> scene_seeds;   // episodes/scene_seed
 };
+
+class DirectFrames;
 
 class EpisodeFile {
  public:
@@ -57,6 +60,9 @@ class EpisodeFile {
   torch::Tensor read_alt_rgb_at(int64_t e, const std::vector<int64_t>& indices);  // (n, S, S, 3) uint8
   torch::Tensor read_alt_poses(int64_t e);       // (A, 7) float32
   torch::Tensor read_alt_first_seen(int64_t e);  // (A,) int32, validated against the length
+  // Whether frames/rgb and alt/rgb are read with pread, outside HDF5 and its lock
+  // (data/direct_frames.h: uncompressed files); opens the file.
+  bool reads_images_directly();
 
  private:
   void open_locked();
@@ -74,6 +80,7 @@ class EpisodeFile {
   EpisodeFileInfo info_;
   Hid file_;
   std::map<std::string, Hid> datasets_;
+  std::unique_ptr<DirectFrames> direct_rgb_, direct_alt_;  // null: read through HDF5
 };
 
 }  // namespace chimera::data

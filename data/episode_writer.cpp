@@ -29,11 +29,15 @@ EpisodeWriter::EpisodeWriter(std::string path, EpisodeFileHeader header)
   }
   const auto N = static_cast<hsize_t>(header_.episodes), T = static_cast<hsize_t>(header_.length);
   const auto A = static_cast<hsize_t>(header_.alt_per_episode), S = static_cast<hsize_t>(header_.camera.image_size);
-  create_dataset(schema::kFramesRgb, H5T_STD_U8LE, {N, T, S, S, 3}, {1, 1, S, S, 3}, true);
+  // Images: one gzip'd chunk per image with data.compression, else contiguous, so readers find
+  // image (e, t) at a fixed file offset and read it without HDF5 (data/direct_frames.h).
+  using Chunk = std::vector<hsize_t>;  // empty: contiguous
+  const bool gzip = header_.compression > 0;
+  create_dataset(schema::kFramesRgb, H5T_STD_U8LE, {N, T, S, S, 3}, gzip ? Chunk{1, 1, S, S, 3} : Chunk{}, true);
   create_dataset(schema::kFramesPose, H5T_IEEE_F32LE, {N, T, 7}, {1, T, 7}, false);
   create_dataset(schema::kFramesOdometry, H5T_IEEE_F32LE, {N, T, 7}, {1, T, 7}, false);
-  using Chunk = std::vector<hsize_t>;  // no alternative views: contiguous empty datasets
-  create_dataset(schema::kAltRgb, H5T_STD_U8LE, {N, A, S, S, 3}, A ? Chunk{1, 1, S, S, 3} : Chunk{}, true);
+  // No alternative views: contiguous empty datasets.
+  create_dataset(schema::kAltRgb, H5T_STD_U8LE, {N, A, S, S, 3}, A && gzip ? Chunk{1, 1, S, S, 3} : Chunk{}, true);
   create_dataset(schema::kAltPose, H5T_IEEE_F32LE, {N, A, 7}, A ? Chunk{1, A, 7} : Chunk{}, false);
   create_dataset(schema::kAltFirstSeen, H5T_STD_I32LE, {N, A}, A ? Chunk{1, A} : Chunk{}, false);
   create_dataset(schema::kEpisodeLength, H5T_STD_I32LE, {N}, {}, false);

@@ -68,6 +68,32 @@ TEST_F(EpisodeFileTest, ReadsWhatWasWritten) {
   EXPECT_FALSE(fs::exists(path_ + ".tmp"));
 }
 
+// Uncompressed images are contiguous and read with pread at their offsets (data/direct_frames.h),
+// gzip'd ones through HDF5: the same frames and views, in every order the loader asks for them, and
+// what the simulator rendered.
+TEST_F(EpisodeFileTest, DirectImageReadsEqualTheHdf5Path) {
+  auto o = tiny_options(dir_ + "/gzip.h5");
+  o.compression = 4;
+  simulate_split(o);
+  EpisodeFile direct(path_), hdf5(o.out);
+  EXPECT_TRUE(direct.reads_images_directly());
+  EXPECT_FALSE(hdf5.reads_images_directly());
+  for (int64_t e = 0; e < direct.num_episodes(); ++e) {
+    const auto ep = simulate_episode(direct.info().scene_seeds[e], tiny_options(path_).episode);
+    const auto all = direct.read_rgb(e, 0, 48);
+    EXPECT_EQ(std::memcmp(all.data_ptr(), ep.rgb.data(), ep.rgb.size()), 0) << "episode " << e;
+    EXPECT_TRUE(torch::equal(all, hdf5.read_rgb(e, 0, 48))) << "episode " << e;
+    EXPECT_TRUE(torch::equal(direct.read_rgb(e, 7, 13), hdf5.read_rgb(e, 7, 13))) << "episode " << e;
+    EXPECT_EQ(direct.read_rgb(e, 3, 0).size(0), 0);
+    const std::vector<int64_t> steps = {47, 0, 5, 6, 7, 5};  // out of order, repeated, a run of three
+    EXPECT_TRUE(torch::equal(direct.read_rgb_at(e, steps), hdf5.read_rgb_at(e, steps))) << "episode " << e;
+    const std::vector<int64_t> views = {7, 1, 2, 3, 0};
+    const auto alt = direct.read_alt_rgb_at(e, views);
+    EXPECT_TRUE(torch::equal(alt, hdf5.read_alt_rgb_at(e, views))) << "episode " << e;
+    EXPECT_EQ(std::memcmp(alt[0].data_ptr(), ep.alt_rgb.data() + 7 * alt[0].numel(), alt[0].numel()), 0);
+  }
+}
+
 TEST_F(EpisodeFileTest, SameSeedByteIdenticalFileWhateverTheThreads) {
   auto o = tiny_options(dir_ + "/again.h5");
   o.threads = 1;

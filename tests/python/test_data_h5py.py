@@ -27,6 +27,15 @@ def episode_file(tmp_path_factory):
     return out
 
 
+def test_compressed_images_are_gzip_chunks_of_one_image(tmp_path):
+    out = str(tmp_path / "gzip.h5")
+    r = simulate(out, "data.compression=4")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out, "r") as f:
+        for name in ("frames/rgb", "alt/rgb"):
+            assert f[name].chunks == (1, 1, 28, 28, 3) and f[name].compression == "gzip", name
+
+
 def quat_mul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
@@ -54,7 +63,14 @@ def test_schema(episode_file):
         for name, (shape, dtype) in shapes.items():
             assert f[name].shape == shape, name
             assert f[name].dtype == dtype, name
-        assert f["frames/rgb"].chunks == (1, 1, 28, 28, 3)
+        # Uncompressed images are contiguous: image (e, t) is 28 * 28 * 3 bytes at a fixed offset
+        # (what data/direct_frames.h reads without HDF5).
+        for name in ("frames/rgb", "alt/rgb"):
+            assert f[name].chunks is None and f[name].compression is None, name
+        rgb, base = f["frames/rgb"][()], f["frames/rgb"].id.get_offset()
+        with open(episode_file, "rb") as raw:
+            raw.seek(base + (2 * 40 + 17) * 28 * 28 * 3)
+            assert raw.read(28 * 28 * 3) == rgb[2, 17].tobytes()
         assert (f["episodes/length"][()] == 40).all()
         fs = f["alt/first_seen"][()]
         assert ((fs >= 0) & (fs < 40)).all()
