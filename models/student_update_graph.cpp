@@ -264,8 +264,11 @@ TrainingUpdateGraph::TrainingUpdateGraph(StudentModel model, const TrainingUpdat
   for (size_t k = 0; k < source_params.size(); ++k) {
     const auto& p = source_params[k].value();
     if (!p.requires_grad()) continue;
-    TORCH_CHECK(p.scalar_type() == torch::kFloat32 && p.device() == device,
-                "TrainingUpdateGraph: the memory's parameters must be float32 on ", device);
+    // "cuda" (no index) names the current device, where the parameters are "cuda:0" (seen on an H200).
+    const bool on_device = p.device().type() == device.type() && (!device.has_index() || p.device() == device);
+    TORCH_CHECK(p.scalar_type() == torch::kFloat32 && on_device,
+                "TrainingUpdateGraph: the memory's parameters must be float32 on ", device, ", got ",
+                p.scalar_type(), " on ", p.device());
     TORCH_CHECK(run_params[k].key() == source_params[k].key(), "TrainingUpdateGraph: weight copy parameter ",
                 run_params[k].key(), " where the memory has ", source_params[k].key());
     s.sources.push_back(p);
