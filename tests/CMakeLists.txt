@@ -59,3 +59,8 @@ foreach(py ${py_tests})
   # saying why, without slurmctld/slurmd/munge or root, and no longer depend on the machine
   # being idle (see the docstring there).
 endforeach()
+# Each of these runs multi-process pipelines on the whole machine (2-rank jobs, calibrated
+# stages): side by side on 2 cores they starve each other past their waits (seen 2026-12-20:
+# a requeued job still running after 150 s, a calibration measuring 0 student steps). One at a
+# time; each still runs beside the other tests.
+set_tests_properties(py.test_slurm_jobs py.test_repro_script PROPERTIES RESOURCE_LOCK whole_machine_pipelines)
