@@ -61,6 +61,8 @@ foreach(py ${py_tests})
 endforeach()
 # Each of these runs multi-process pipelines on the whole machine (2-rank jobs, calibrated
 # stages): side by side on 2 cores they starve each other past their waits (seen 2026-12-20:
-# a requeued job still running after 150 s, a calibration measuring 0 student steps). One at a
-# time; each still runs beside the other tests.
+# a requeued job still running after 150 s, a calibration measuring 0 student steps). The SLURM
+# jobs run alone (they also timed out beside test_teacher_overfit; alone they pass in ~200 s);
+# the repro pipeline never beside them.
 set_tests_properties(py.test_slurm_jobs py.test_repro_script PROPERTIES RESOURCE_LOCK whole_machine_pipelines)
+set_tests_properties(py.test_slurm_jobs PROPERTIES RUN_SERIAL TRUE)
