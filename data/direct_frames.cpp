@@ -49,19 +49,22 @@ void DirectFrames::read(int64_t e, const std::vector<int64_t>& rows, uint8_t* ou
   while (k < rows.size()) {
     size_t run = 1;
     while (k + run < rows.size() && rows[k + run] == rows[k] + static_cast<int64_t>(run)) ++run;
-    const int64_t offset = base_ + (e * rows_per_episode_ + rows[k]) * image_bytes_;
-    auto* dst = out + k * image_bytes_;
-    const size_t want = run * image_bytes_;
-    size_t done = 0;
-    while (done < want) {
-      const ssize_t got = ::pread(fd_, dst + done, want - done, static_cast<off_t>(offset + done));
-      if (got < 0 && errno == EINTR) continue;
-      if (got <= 0)
-        throw DataError(path_ + ": " + name_ + ": read of episode " + std::to_string(e) + " failed (" +
-                        (got < 0 ? std::string(std::strerror(errno)) : "end of file: truncated file?") + ")");
-      done += static_cast<size_t>(got);
-    }
+    read_range(e, rows[k], static_cast<int64_t>(run), out + k * image_bytes_);
     k += run;
+  }
+}
+
+void DirectFrames::read_range(int64_t e, int64_t start, int64_t count, uint8_t* out) const {
+  const int64_t offset = base_ + (e * rows_per_episode_ + start) * image_bytes_;
+  const size_t want = static_cast<size_t>(count * image_bytes_);
+  size_t done = 0;
+  while (done < want) {
+    const ssize_t got = ::pread(fd_, out + done, want - done, static_cast<off_t>(offset + done));
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0)
+      throw DataError(path_ + ": " + name_ + ": read of episode " + std::to_string(e) + " failed (" +
+                      (got < 0 ? std::string(std::strerror(errno)) : "end of file: truncated file?") + ")");
+    done += static_cast<size_t>(got);
   }
 }
 

@@ -27,11 +27,12 @@ class DirectFrames {
   DirectFrames(const DirectFrames&) = delete;
   DirectFrames& operator=(const DirectFrames&) = delete;
 
-  // Without the lock: images `rows` of episode e into `out`, image_bytes() each (the caller has
-  // checked the indices). Consecutive rows are one read. Throws DataError naming the file and
-  // dataset on a failed or short read (a truncated file).
+  // Without the lock: images `rows` of episode e into `out`, S * S * 3 bytes each (the caller
+  // has checked the indices). Consecutive rows are one read. Throws DataError naming the file
+  // and dataset on a failed or short read (a truncated file).
   void read(int64_t e, const std::vector<int64_t>& rows, uint8_t* out) const;
-  int64_t image_bytes() const { return image_bytes_; }
+  // Images [start, start + count) of episode e in one read; as read() otherwise.
+  void read_range(int64_t e, int64_t start, int64_t count, uint8_t* out) const;
 
  private:
   DirectFrames(int fd, std::string path, std::string name, int64_t base, int64_t rows_per_episode,

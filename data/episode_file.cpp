@@ -199,14 +199,13 @@ torch::Tensor EpisodeFile::read_rgb(int64_t e, int64_t start, int64_t count) {
                     std::to_string(start + count) + ") outside episode " + std::to_string(e) + " of length " +
                     std::to_string(len));
   const auto S = info_.image_size;
-  auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
   if (direct_rgb_) {
-    lock.unlock();
-    std::vector<int64_t> rows(count);
-    for (int64_t k = 0; k < count; ++k) rows[k] = start + k;
-    direct_rgb_->read(e, rows, out.data_ptr<uint8_t>());
+    lock.unlock();  // the allocation and the read need no HDF5
+    auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
+    direct_rgb_->read_range(e, start, count, out.data_ptr<uint8_t>());
     return out;
   }
+  auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
   read_range(schema::kFramesRgb, H5T_NATIVE_UINT8, e, start, count,
              {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3}, out.data_ptr());
   return out;
@@ -222,12 +221,14 @@ torch::Tensor EpisodeFile::read_rgb_at(int64_t e, const std::vector<int64_t>& st
       throw DataError(path_ + ": " + schema::kFramesRgb + ": step " + std::to_string(s) + " outside episode " +
                       std::to_string(e));
   const auto S = info_.image_size;
-  auto out = torch::empty({static_cast<int64_t>(steps.size()), S, S, 3}, torch::kUInt8);
+  const int64_t n = static_cast<int64_t>(steps.size());
   if (direct_rgb_) {
-    lock.unlock();
+    lock.unlock();  // the allocation and the read need no HDF5
+    auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
     direct_rgb_->read(e, steps, out.data_ptr<uint8_t>());
     return out;
   }
+  auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
   read_rows(schema::kFramesRgb, H5T_NATIVE_UINT8, e, steps, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
             out.data_ptr());
   return out;
@@ -262,12 +263,14 @@ torch::Tensor EpisodeFile::read_alt_rgb_at(int64_t e, const std::vector<int64_t>
     if (a < 0 || a >= info_.alt_per_episode)
       throw DataError(path_ + ": " + schema::kAltRgb + ": view " + std::to_string(a) + " out of range");
   const auto S = info_.image_size;
-  auto out = torch::empty({static_cast<int64_t>(indices.size()), S, S, 3}, torch::kUInt8);
+  const int64_t n = static_cast<int64_t>(indices.size());
   if (direct_alt_) {
-    lock.unlock();
+    lock.unlock();  // the allocation and the read need no HDF5
+    auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
     direct_alt_->read(e, indices, out.data_ptr<uint8_t>());
     return out;
   }
+  auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
   read_rows(schema::kAltRgb, H5T_NATIVE_UINT8, e, indices, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
             out.data_ptr());
   return out;

@@ -196,7 +196,9 @@ TEST(StudentMemory, PreparedUpdateEqualsUpdate) {
     auto mem = make_student_memory(o);
     const auto obs = torch::randn({2, 5, o.obs_dim});  // (B, T, obs_dim)
     const auto prepared = mem->prepare_observations(obs);
-    if (kind == "kinaema") EXPECT_EQ(prepared.size(-1), o.dim);
+    if (kind == "kinaema") {
+      EXPECT_EQ(prepared.size(-1), o.dim);
+    }
     auto run = [&](bool split) {
       mem->zero_grad();
       torch::Tensor m = mem->init_memory(2);

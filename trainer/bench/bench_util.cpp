@@ -25,8 +25,6 @@
 #endif
 
 #include "launch/local_communicator.h"
-#include "launch/world.h"
-#include "models/attention.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/optimizer.h"
 #include "trainer/training_session.h"
@@ -36,16 +34,13 @@ extern char** environ;
 namespace chimera::bench {
 
 c10::Device bench_device(const BenchArgs& args) {
-  // The world exists whichever way the device is chosen: cases that build communicators need it.
-  launch::World::init({/*use_cuda=*/args.device == "cuda" || (args.device.empty() && args.config.train.device != "cpu")});
-  if (!args.device.empty()) models::select_attention_kernels(args.config.train.attention_kernel);
-  if (args.device == "cpu") return c10::Device(c10::kCPU);
-  if (args.device == "cuda") {
-    if (!torch::cuda::is_available()) throw std::runtime_error("bench --device cuda: no CUDA device is available");
-    return c10::Device(c10::kCUDA, 0);
-  }
-  if (!args.device.empty()) throw std::invalid_argument("bench --device must be cpu or cuda, got " + args.device);
-  return trainer::training_device(args.config.train);
+  if (!args.device.empty() && args.device != "cpu" && args.device != "cuda")
+    throw std::invalid_argument("bench --device must be cpu or cuda, got " + args.device);
+  // --device overrides train.device; training_device then starts the world (cases that build
+  // communicators need it), checks CUDA and selects the attention kernels, as in training.
+  auto train = args.config.train;
+  if (!args.device.empty()) train.device = args.device;
+  return trainer::training_device(train);
 }
 
 bool uses_bf16(const BenchArgs& args, const c10::Device& device) { return args.config.train.bf16 && device.is_cuda(); }
