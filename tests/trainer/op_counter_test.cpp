@@ -63,6 +63,23 @@ TEST(OpCounter, DifferencesSplitPhasesAndOnlyOneCounterAtATime) {
   EXPECT_THROW(OpCounter another, c10::Error);
 }
 
+TEST(OpCounter, KernelsAreLeafOpsOtherThanViews) {
+  const auto a = torch::ones({2, 3}), b = torch::ones({3, 2});
+  OpCounter counter;
+  auto c = a.t();        // aten::t: a view, no kernel
+  c = c.reshape({6});        // t() is not contiguous: reshape clones it (one copy_)
+  auto d = torch::mm(a, b);  // one kernel (its output's allocation nested inside is none)
+  const OpCounts n = counter.counts();
+  EXPECT_EQ(n.kernel_names.count("aten::t"), 0u);
+  EXPECT_EQ(n.kernel_names.at("aten::mm"), 1);
+  EXPECT_EQ(n.kernel_names.at("aten::copy_"), 1);  // reshape of a transposed tensor: clone -> copy_
+  EXPECT_EQ(n.kernels, 2);
+  EXPECT_EQ(n.kernel_summary(1), "aten::copy_ x1");  // ties keep name order
+  EXPECT_TRUE(is_metadata_op("aten::view"));
+  EXPECT_FALSE(is_metadata_op("aten::mm"));
+  EXPECT_EQ(d.sum().item<float>(), 12.0f);
+}
+
 TEST(OpCounter, CountsNothingAfterItStops) {
   const auto a = torch::ones({2});
   { OpCounter counter; }

@@ -8,7 +8,8 @@
 //           products fused: no per-step weight casts, the step reads each weight once, as the
 //           bandwidth limit assumes. --fp32-weights: on the fp32 master weights under autocast.
 // Beside each: the weight-bandwidth limit = weight bytes / --bandwidth (bf16: 2 bytes per
-// parameter), the floor for batch 1 where every weight is read once per step.
+// parameter), the floor for batch 1 where every weight is read once per step; and the ATen ops
+// one step calls on the host (eager: about the kernels it launches).
 #include <functional>
 #include <memory>
 
@@ -18,6 +19,7 @@
 #include "models/student_step_graph.h"
 #include "trainer/autocast.h"
 #include "trainer/bench/bench_util.h"
+#include "trainer/bench/op_counter.h"
 #include "trainer/bench/step_profiler.h"
 #include "trainer/model_factory.h"
 
@@ -87,6 +89,13 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
         graph->reset(student->init_memory(b));
         step_fn = [&] { graph->step(image_w, odometry_w, goals_w); };
       }
+      step_fn();  // settles lazy state (a graph's capture) before the ops of one step are counted
+      OpCounts ops;
+      {
+        OpCounter counter;
+        step_fn();
+        ops = counter.counts();
+      }
       const std::vector<double> samples = time_ms(args, device, step_fn);
       const double med = median(samples);
       add_record(report, "student-step", args, device)
@@ -109,7 +118,11 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
           .set("tflops", med > 0 ? step_flops * static_cast<double>(b) / (med * 1e-3) / 1e12 : 0.0)
           .set("sdpa_kernel_memory", kinaema_kernel)
           .set("sdpa_kernel_vit", vit_kernel)
-          .set("peak_mem_bytes", peak_memory_bytes(device));
+          .set("peak_mem_bytes", peak_memory_bytes(device))
+          // Host-side ops of one step: eager, ~ the kernels it launches; a replayed graph, its few copies.
+          .set("aten_leaf_ops_per_step", ops.leaf)
+          .set("aten_kernel_ops_per_step", ops.kernels)
+          .set("kernel_ops", ops.kernel_summary(8));
       if (!args.profile.empty()) {
         profile_step(args.profile, "student-step-" + variant.name + "-b" + std::to_string(b), device, step_fn,
                      report.records().back());

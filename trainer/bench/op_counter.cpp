@@ -15,9 +15,9 @@ namespace {
 
 struct State {
   uint64_t generation = 0;
-  std::atomic<int64_t> ops{0}, top_level{0}, leaf{0}, in_backward{0}, backward_nodes{0}, syncs{0};
+  std::atomic<int64_t> ops{0}, top_level{0}, leaf{0}, kernels{0}, in_backward{0}, backward_nodes{0}, syncs{0};
   std::mutex mutex;
-  std::map<std::string, int64_t> sync_ops, top_names;
+  std::map<std::string, int64_t> sync_ops, top_names, kernel_names;
 };
 
 // The live counter's state (null when none); generations tell apart records begun under an
@@ -29,6 +29,7 @@ std::atomic<uint64_t> g_generation{0};
 struct Frame {
   bool backward = false;  // an autograd node, else an op
   bool has_child = false;
+  bool kernel_below = false;  // a kernel op (see OpCounts::kernels) ran nested in this one
   bool sync = false;  // this op or an enclosing one is a sync op
   bool host_read = false;  // ... or an op listed by reads_scalars_on_cpu
   uint64_t generation = 0;
@@ -81,17 +82,27 @@ std::unique_ptr<at::ObserverContext> on_start(const at::RecordFunction& fn) {
   return nullptr;
 }
 
-void on_end(const at::RecordFunction& /*fn*/, at::ObserverContext* /*context*/) {
+void on_end(const at::RecordFunction& fn, at::ObserverContext* /*context*/) {
   if (t_stack.empty()) return;  // begun before this thread's first counted record
   const Frame frame = t_stack.back();
   t_stack.pop_back();
   if (frame.backward) {
     --t_backward_depth;
+    if (frame.kernel_below && !t_stack.empty()) t_stack.back().kernel_below = true;
     return;
   }
   --t_op_depth;
+  // The innermost op that is not a view or allocation is the one that runs a kernel.
+  const char* name = fn.name();
+  const bool kernel = !frame.kernel_below && !is_metadata_op(name);
+  if (!t_stack.empty() && (kernel || frame.kernel_below)) t_stack.back().kernel_below = true;
   State* state = g_state.load(std::memory_order_acquire);
-  if (state && frame.generation == state->generation && !frame.has_child) ++state->leaf;
+  if (!state || frame.generation != state->generation) return;
+  if (!frame.has_child) ++state->leaf;
+  if (!kernel) return;
+  ++state->kernels;
+  std::lock_guard<std::mutex> lock(state->mutex);
+  ++state->kernel_names[name];
 }
 
 at::CallbackHandle g_handle = 0;
@@ -106,17 +117,35 @@ bool is_sync_op(const std::string& name) {
   return kSync.count(name) > 0;
 }
 
+bool is_metadata_op(const std::string& name) {
+  // Views, reshapes and allocations: no kernel of their own (an empty tensor is not filled).
+  static const std::unordered_set<std::string> kMetadata = {
+      "aten::view",          "aten::_unsafe_view",  "aten::reshape",     "aten::_reshape_alias",
+      "aten::as_strided",    "aten::t",             "aten::transpose",   "aten::permute",
+      "aten::unsqueeze",     "aten::squeeze",       "aten::expand",      "aten::slice",
+      "aten::select",        "aten::narrow",        "aten::split",       "aten::split_with_sizes",
+      "aten::chunk",         "aten::unbind",        "aten::alias",       "aten::detach",
+      "aten::empty",         "aten::empty_strided", "aten::empty_like",  "aten::view_as",
+      "aten::flatten",       "aten::unflatten",     "aten::lift_fresh",  "aten::resolve_conj",
+      "aten::resolve_neg",   "aten::set_",          "aten::resize_",     "aten::_nested_tensor_from_mask_left_aligned",
+      "aten::expand_as",     "aten::contiguous",    "aten::to",          "aten::movedim",
+      "aten::result_type",   "aten::is_same_size",  "aten::size",        "aten::stride"};
+  return kMetadata.count(name) > 0;
+}
+
 OpCounts OpCounts::operator-(const OpCounts& earlier) const {
   OpCounts d = *this;
   d.ops -= earlier.ops;
   d.top_level -= earlier.top_level;
   d.leaf -= earlier.leaf;
+  d.kernels -= earlier.kernels;
   d.in_backward -= earlier.in_backward;
   d.backward_nodes -= earlier.backward_nodes;
   d.syncs -= earlier.syncs;
   for (const auto& [name, n] : earlier.sync_ops) d.sync_ops[name] -= n;
   for (const auto& [name, n] : earlier.top_names) d.top_names[name] -= n;
-  for (auto* map : {&d.sync_ops, &d.top_names}) {
+  for (const auto& [name, n] : earlier.kernel_names) d.kernel_names[name] -= n;
+  for (auto* map : {&d.sync_ops, &d.top_names, &d.kernel_names}) {
     for (auto it = map->begin(); it != map->end();) it = it->second == 0 ? map->erase(it) : std::next(it);
   }
   return d;
@@ -136,6 +165,7 @@ std::string summary(const std::map<std::string, int64_t>& counts, size_t n) {
 
 std::string OpCounts::sync_summary() const { return summary(sync_ops, sync_ops.size()); }
 std::string OpCounts::top_summary(size_t n) const { return summary(top_names, n); }
+std::string OpCounts::kernel_summary(size_t n) const { return summary(kernel_names, n); }
 
 OpCounter::OpCounter() {
   auto* state = new State();
@@ -165,12 +195,14 @@ OpCounts OpCounter::counts() const {
   c.ops = state->ops;
   c.top_level = state->top_level;
   c.leaf = state->leaf;
+  c.kernels = state->kernels;
   c.in_backward = state->in_backward;
   c.backward_nodes = state->backward_nodes;
   c.syncs = state->syncs;
   std::lock_guard<std::mutex> lock(state->mutex);
   c.sync_ops = state->sync_ops;
   c.top_names = state->top_names;
+  c.kernel_names = state->kernel_names;
   return c;
 }
 
