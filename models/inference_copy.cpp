@@ -1,8 +1,22 @@
 #include "models/inference_copy.h"
 
 #include "models/kinaema.h"
+#include "models/transformer_block.h"
 
 namespace chimera::models {
+namespace {
+
+// Folds `block` (named `name` in the copy) from the same-named block of `source`.
+void fold_block(TransformerBlockImpl& block, const StudentModel& source, const std::string& name) {
+  const auto modules = source->named_modules();
+  const auto* found = modules.find(name);
+  TORCH_CHECK(found, "inference copy: no module ", name, " in the source");
+  auto from = std::dynamic_pointer_cast<TransformerBlockImpl>(*found);
+  TORCH_CHECK(from, "inference copy: ", name, " is not a transformer block in the source");
+  block.fold_layer_scale_from(*from);
+}
+
+}  // namespace
 
 StudentModel inference_copy(const StudentModel& source, const torch::Device& device, torch::Dtype dtype) {
   torch::NoGradGuard no_grad;
@@ -13,6 +27,7 @@ StudentModel inference_copy(const StudentModel& source, const torch::Device& dev
   copy->eval();
   fuse_memory_gate(copy);  // after to(): it keeps the views
   refresh_inference_copy(copy, source);
+  fold_layer_scales(copy, source);
   return copy;
 }
 
@@ -31,6 +46,17 @@ void refresh_inference_copy(const StudentModel& copy, const StudentModel& source
     auto* target = dst_buffers.find(item.key());
     TORCH_CHECK(target, "inference copy: no buffer ", item.key());
     target->copy_(item.value());
+  }
+  // The raw values just copied into folded blocks' proj / fc2 are scaled again.
+  for (const auto& item : copy->named_modules()) {
+    auto block = std::dynamic_pointer_cast<TransformerBlockImpl>(item.value());
+    if (block && block->layer_scale_folded()) fold_block(*block, source, item.key());
+  }
+}
+
+void fold_layer_scales(const StudentModel& copy, const StudentModel& source) {
+  for (const auto& item : copy->named_modules()) {
+    if (auto block = std::dynamic_pointer_cast<TransformerBlockImpl>(item.value())) fold_block(*block, source, item.key());
   }
 }
 

@@ -26,10 +26,25 @@ torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x, const Attent
 }
 
 torch::Tensor TransformerBlockImpl::block(const torch::Tensor& x, const AttentionMask& mask) {
+  TORCH_CHECK(!(folded_ && is_training()), "TransformerBlock: a block with folded LayerScale is for inference only");
+  const bool scale = ls1_ && !folded_;
   auto a = attn_->forward(norm1_(x), mask);
-  auto y = x + (ls1_ ? ls1_(a) : a);
+  auto y = x + (scale ? ls1_(a) : a);
   auto m = mlp_(norm2_(y));
-  return y + (ls2_ ? ls2_(m) : m);
+  return y + (scale ? ls2_(m) : m);
+}
+
+void TransformerBlockImpl::fold_layer_scale_from(const TransformerBlockImpl& source) {
+  if (!ls1_) return;
+  TORCH_CHECK(source.ls1_ && source.ls2_, "TransformerBlock: fold source has no LayerScale");
+  torch::NoGradGuard no_grad;
+  auto fold = [](torch::nn::Linear& dst, const torch::nn::Linear& src, const torch::Tensor& gamma) {
+    dst->weight.copy_(src->weight * gamma.unsqueeze(1));  // W (out, in): row o scaled by gamma_o
+    dst->bias.copy_(src->bias * gamma);
+  };
+  fold(attn_->proj_, source.attn_->proj_, source.ls1_->gamma_);
+  fold(mlp_->fc2_, source.mlp_->fc2_, source.ls2_->gamma_);
+  folded_ = true;
 }
 
 }  // namespace chimera::models

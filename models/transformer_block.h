@@ -28,6 +28,13 @@ class TransformerBlockImpl : public torch::nn::Module {
   // (models/activation_checkpoint.h). Off by default.
   void set_activation_checkpointing(bool on) { checkpoint_ = on; }
   bool activation_checkpointing() const { return checkpoint_; }
+  // Inference copies only (models/inference_copy.h): attn.proj and mlp.fc2 get `source`'s
+  // weights scaled by its ls1 / ls2 gamma (computed in the source's dtype, fp32 masters), and
+  // forward skips the two per-channel multiplies: two kernels fewer per block. The gammas keep
+  // their raw values. Call again after copying raw values into proj / fc2 (refresh). No-op
+  // without LayerScale; training forwards of a folded block are refused.
+  void fold_layer_scale_from(const TransformerBlockImpl& source);
+  bool layer_scale_folded() const { return folded_; }
 
   TransformerBlockOptions options;
   torch::nn::LayerNorm norm1_{nullptr}, norm2_{nullptr};
@@ -38,6 +45,7 @@ class TransformerBlockImpl : public torch::nn::Module {
  private:
   torch::Tensor block(const torch::Tensor& x, const AttentionMask& mask);
   bool checkpoint_ = false;
+  bool folded_ = false;
 };
 TORCH_MODULE(TransformerBlock);
 

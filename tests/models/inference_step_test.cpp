@@ -2,8 +2,8 @@
 //   Kinaema: project_observations + update_projected == correction(cat([M + e, õ])) + blocks + gate
 //            (the paper's formulation, written out here), and projecting all T steps at once ==
 //            projecting step by step;
-//   inference_copy: same parameter names and values, fused gate, same outputs; refresh copies
-//            in-place updates of the source;
+//   inference_copy: same parameter names and values (LayerScale folded into the linear before
+//            it), fused gate, same outputs; refresh copies in-place updates of the source;
 //   StudentStepGraph with projected_obs == the model's update loop (CPU and CUDA graph);
 //   bf16 weights (CUDA): the graph on the bf16 copy stays within bf16 tolerance of fp32.
 // Tolerances: fp32 1e-5 relative / 1e-6 absolute (summation order only); bf16 5e-2 relative
@@ -63,17 +63,42 @@ TEST(KinaemaInference, ProjectedUpdateEqualsTheConcatenatedCorrection) {
   EXPECT_THROW(k->update_projected(m, torch::zeros({3, k->options.obs_dim})), c10::Error);
 }
 
-TEST(InferenceCopy, SameParametersFusedGateSameOutputs) {
+bool is_folded_linear(const std::string& name) {
+  // LayerScale is folded into the linear before it in the copy's ViT blocks.
+  const bool vit = name.find("vit.blocks.") != std::string::npos || name.find("goal_encoder.blocks.") != std::string::npos;
+  return vit && (name.find("attn.proj.") != std::string::npos || name.find("mlp.fc2.") != std::string::npos);
+}
+
+TEST(InferenceCopy, SameParametersFusedGateFoldedLayerScaleSameOutputs) {
   torch::manual_seed(11);
   StudentModel s(testing::tiny_student_options());
+  {
+    torch::NoGradGuard no_grad;  // gammas away from their init of 1 and biases from 0, so that folding shows
+    for (auto& item : s->named_parameters()) {
+      if (item.key().find(".gamma") != std::string::npos) item.value().uniform_(0.5, 1.5);
+      if (item.key().find(".bias") != std::string::npos) item.value().uniform_(-0.1, 0.1);
+    }
+  }
   auto copy = inference_copy(s, torch::kCPU, torch::kFloat32);
   const auto src = s->named_parameters(), dst = copy->named_parameters();
   ASSERT_EQ(src.size(), dst.size());
+  int64_t folded = 0;
   for (const auto& item : src) {
     const auto* other = dst.find(item.key());
     ASSERT_TRUE(other) << item.key();
-    EXPECT_TRUE(torch::equal(*other, item.value())) << item.key();
+    if (!is_folded_linear(item.key())) {
+      EXPECT_TRUE(torch::equal(*other, item.value())) << item.key();
+      continue;
+    }
+    ++folded;  // W' = gamma_o * W[o, :], b' = gamma * b, gamma from ls1 (proj) or ls2 (fc2)
+    const std::string block = item.key().substr(0, item.key().find(item.key().find("attn.") != std::string::npos ? "attn." : "mlp."));
+    const auto gamma = src[block + (item.key().find("attn.") != std::string::npos ? "ls1.gamma" : "ls2.gamma")];
+    const auto expected = item.value().dim() == 2 ? item.value() * gamma.unsqueeze(1) : item.value() * gamma;
+    EXPECT_TRUE(torch::allclose(*other, expected, 1e-6, 1e-7)) << item.key();
+    EXPECT_FALSE(torch::allclose(*other, item.value())) << item.key();
   }
+  const int64_t vit_blocks = s->options.obs.vit.depth + s->options.decoder.goal_encoder.depth;
+  EXPECT_EQ(folded, 4 * vit_blocks);  // proj and fc2, weight and bias
   EXPECT_TRUE(kinaema_of(copy)->gate_->hidden_fused());
   EXPECT_FALSE(kinaema_of(s)->gate_->hidden_fused());  // the source is untouched
   EXPECT_FALSE(copy->is_training());
