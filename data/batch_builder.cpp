@@ -77,12 +77,17 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
 
   Batch batch;
   batch.length = T;
-  std::vector<torch::Tensor> rgb(B), odom(B), poses(B);
+  // (B, T, S, S, 3) uint8 as stored: normalized on the device (image_norm.h). Each sample's
+  // frames are read straight into their slice.
+  const int64_t S = samples[0].file->info().image_size;
+  const auto images = torch::TensorOptions().dtype(torch::kUInt8).pinned_memory(options_.pinned);
+  batch.rgb = torch::empty({B, T, S, S, 3}, images);
+  std::vector<torch::Tensor> odom(B), poses(B);
   for (int64_t b = 0; b < B; ++b) {
     Sample& s = samples[b];
     const int64_t len = s.file->episode_length(s.local);
     s.start = options_.random_window ? sample_rng[b].uniform_int(0, len - T) : 0;
-    rgb[b] = s.file->read_rgb(s.local, s.start, T);
+    s.file->read_rgb_into(s.local, s.start, T, batch.rgb[b]);
     s.poses = s.file->read_poses(s.local).narrow(0, s.start, T).contiguous();
     odom[b] = s.file->read_odometry(s.local).narrow(0, s.start, T).clone();
     odom[b][0] = models::identity_pose({}, torch::kFloat32);
@@ -92,10 +97,8 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
     batch.episodes.push_back(s.episode);
     batch.starts.push_back(s.start);
   }
-  batch.rgb = torch::stack(rgb);  // (B, T, S, S, 3) uint8 as stored: normalized on the device (image_norm.h)
   batch.odometry = torch::stack(odom);
   batch.poses = torch::stack(poses);
-  const int64_t S = batch.rgb.size(-2);
 
   for (int64_t step : query_steps(T)) {
     std::vector<std::vector<int64_t>> obs(B), alt(B);
@@ -127,7 +130,7 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
     }
     QuerySet qs;
     qs.step = step;
-    qs.images = torch::zeros({B, Q, S, S, 3}, torch::kUInt8);  // padding: masked by `valid` when normalized
+    qs.images = torch::zeros({B, Q, S, S, 3}, images);  // padding: masked by `valid` when normalized
     qs.translation = torch::zeros({B, Q, 3});
     qs.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
     qs.is_alt = torch::zeros({B, Q}, torch::kBool);

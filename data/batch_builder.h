@@ -40,6 +40,10 @@ struct BatchOptions {
   int64_t observed_queries = -1;
   int64_t alt_queries = -1;
   bool random_window = true;
+  // Allocate the image tensors (rgb, query images) in page-locked memory and read the frames
+  // straight into them: no stacking copy, no pinning copy (BatchLoader sets it with pin_memory;
+  // needs CUDA).
+  bool pinned = false;
 };
 
 class BatchBuilder {

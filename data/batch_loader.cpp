@@ -26,9 +26,19 @@ Batch pin_batch(Batch b) {
   return b;
 }
 
+namespace {
+BatchOptions pinned_if(BatchOptions batch, bool pin_memory) {
+  batch.pinned = batch.pinned || pin_memory;
+  return batch;
+}
+}  // namespace
+
 BatchLoader::BatchLoader(std::shared_ptr<EpisodeDataset> dataset, SamplerOptions sampler, BatchOptions batch,
                          LoaderOptions loader, SamplerState start)
-    : sampler_(sampler), builder_(std::move(dataset), batch), options_(loader), start_(start) {
+    : sampler_(sampler),
+      builder_(std::move(dataset), pinned_if(batch, loader.pin_memory)),
+      options_(loader),
+      start_(start) {
   TORCH_CHECK(options_.threads >= 1 && options_.prefetch >= 1, "BatchLoader: threads and prefetch must be >= 1");
   TORCH_CHECK(!options_.pin_memory || torch::cuda::is_available(), "BatchLoader: pin_memory needs a CUDA device");
   sampler_.batch(start_);  // validates the start state
@@ -65,7 +75,7 @@ void BatchLoader::work() {
       // Not rank-dependent: see BatchBuilder (one rank or many draw the same global batch).
       const uint64_t seed = mix_seed(options_.seed, static_cast<uint64_t>(s.epoch), static_cast<uint64_t>(s.step));
       Batch b = builder_.build(sampler_.batch(s), seed, s.epoch * sampler_.steps_per_epoch() + s.step);
-      if (options_.pin_memory) b = pin_batch(std::move(b));
+      if (options_.pin_memory) b = pin_batch(std::move(b));  // the small tensors: images are pinned already
       std::lock_guard<std::mutex> lock(mutex_);
       ready_.emplace(k, std::move(b));
     } catch (...) {

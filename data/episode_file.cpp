@@ -189,6 +189,13 @@ void EpisodeFile::read_rows(const char* name, hid_t mem_type, int64_t e, const s
 }
 
 torch::Tensor EpisodeFile::read_rgb(int64_t e, int64_t start, int64_t count) {
+  const auto S = info().image_size;
+  auto out = torch::empty({std::max<int64_t>(count, 0), S, S, 3}, torch::kUInt8);
+  read_rgb_into(e, start, count, out);
+  return out;
+}
+
+void EpisodeFile::read_rgb_into(int64_t e, int64_t start, int64_t count, const torch::Tensor& out) {
   std::unique_lock<std::mutex> lock(hdf5_mutex());
   hdf5_quiet();
   if (!opened_) open_locked();
@@ -199,16 +206,17 @@ torch::Tensor EpisodeFile::read_rgb(int64_t e, int64_t start, int64_t count) {
                     std::to_string(start + count) + ") outside episode " + std::to_string(e) + " of length " +
                     std::to_string(len));
   const auto S = info_.image_size;
+  TORCH_CHECK(out.scalar_type() == torch::kUInt8 && out.is_contiguous() && out.device().is_cpu() &&
+                  out.sizes() == torch::IntArrayRef({count, S, S, 3}),
+              "EpisodeFile::read_rgb_into: out must be a contiguous CPU uint8 (", count, ", ", S, ", ", S,
+              ", 3) tensor, got ", out.sizes());
   if (direct_rgb_) {
-    lock.unlock();  // the allocation and the read need no HDF5
-    auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
+    lock.unlock();  // the read needs no HDF5
     direct_rgb_->read_range(e, start, count, out.data_ptr<uint8_t>());
-    return out;
+    return;
   }
-  auto out = torch::empty({count, S, S, 3}, torch::kUInt8);
   read_range(schema::kFramesRgb, H5T_NATIVE_UINT8, e, start, count,
              {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3}, out.data_ptr());
-  return out;
 }
 
 torch::Tensor EpisodeFile::read_rgb_at(int64_t e, const std::vector<int64_t>& steps) {

@@ -52,6 +52,9 @@ class EpisodeFile {
 
   // Frames [start, start + count) of episode e.            -> (count, S, S, 3) uint8
   torch::Tensor read_rgb(int64_t e, int64_t start, int64_t count);
+  // The same frames into `out` (count, S, S, 3) uint8 contiguous, e.g. a slice of a batch in
+  // pinned memory (no intermediate tensor, no later copy).
+  void read_rgb_into(int64_t e, int64_t start, int64_t count, const torch::Tensor& out);
   // Frames at the given steps of episode e.                -> (n, S, S, 3) uint8
   torch::Tensor read_rgb_at(int64_t e, const std::vector<int64_t>& steps);
   torch::Tensor read_poses(int64_t e);      // (length, 7) float32, absolute

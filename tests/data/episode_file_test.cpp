@@ -85,6 +85,14 @@ TEST_F(EpisodeFileTest, DirectImageReadsEqualTheHdf5Path) {
     EXPECT_TRUE(torch::equal(all, hdf5.read_rgb(e, 0, 48))) << "episode " << e;
     EXPECT_TRUE(torch::equal(direct.read_rgb(e, 7, 13), hdf5.read_rgb(e, 7, 13))) << "episode " << e;
     EXPECT_EQ(direct.read_rgb(e, 3, 0).size(0), 0);
+    for (auto* f : {&direct, &hdf5}) {  // into a slice of a bigger tensor, as the batch builder reads
+      auto batch = torch::full({2, 13, all.size(1), all.size(2), 3}, 255, torch::kUInt8);
+      f->read_rgb_into(e, 7, 13, batch[1]);
+      EXPECT_TRUE(torch::equal(batch[1], all.narrow(0, 7, 13))) << f->path() << " episode " << e;
+      EXPECT_EQ(batch[0].min().item<int>(), 255);  // nothing written outside the slice
+      EXPECT_THROW(f->read_rgb_into(e, 7, 12, batch[1]), c10::Error);  // wrong shape
+      EXPECT_THROW(f->read_rgb_into(e, 0, 13, batch.select(1, 0)), c10::Error);
+    }
     const std::vector<int64_t> steps = {47, 0, 5, 6, 7, 5};  // out of order, repeated, a run of three
     EXPECT_TRUE(torch::equal(direct.read_rgb_at(e, steps), hdf5.read_rgb_at(e, steps))) << "episode " << e;
     const std::vector<int64_t> views = {7, 1, 2, 3, 0};
