@@ -4,6 +4,8 @@
 // No normalisation and no residual here: callers decide (the pose decoder has none).
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/attention.h"
 
 namespace chimera::models {
@@ -21,9 +23,9 @@ class CrossAttentionImpl : public torch::nn::Module {
                         const torch::Tensor& key_valid = {});
 
   CrossAttentionOptions options;
-  torch::nn::Linear q_{nullptr};     // D -> D
-  torch::nn::Linear kv_{nullptr};    // Dkv -> 2D, output laid out (2, H, Dh)
-  torch::nn::Linear proj_{nullptr};  // D -> D
+  Linear q_{nullptr};     // D -> D
+  Linear kv_{nullptr};    // Dkv -> 2D, output laid out (2, H, Dh)
+  Linear proj_{nullptr};  // D -> D
 };
 TORCH_MODULE(CrossAttention);
 

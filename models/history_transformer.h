@@ -14,6 +14,8 @@
 // tokens (B, T, E) with validity mask (each reshaped into E/decoder_dim decoder tokens).
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/pose_decoder.h"
 #include "models/transformer_block.h"
 
@@ -51,7 +53,7 @@ class HistoryTransformerImpl : public torch::nn::Module {
   MemoryTokens memory(const torch::Tensor& obs, const torch::Tensor& lengths = {});
 
   HistoryTransformerOptions options;
-  torch::nn::Linear input_proj_{nullptr};  // obs_dim -> E
+  Linear input_proj_{nullptr};  // obs_dim -> E
   torch::Tensor bottleneck_tokens_;        // (S, E), LBHT only
   torch::nn::ModuleList blocks_{nullptr};
   torch::nn::LayerNorm norm_{nullptr};

@@ -7,8 +7,8 @@ void trunc_normal_(torch::Tensor t, double std) {
   t.normal_(0.0, std).clamp_(-2.0 * std, 2.0 * std);
 }
 
-torch::nn::Linear make_linear(int64_t in, int64_t out, bool bias) {
-  torch::nn::Linear linear(torch::nn::LinearOptions(in, out).bias(bias));
+Linear make_linear(int64_t in, int64_t out, bool bias) {
+  Linear linear(torch::nn::LinearOptions(in, out).bias(bias));
   {
     torch::NoGradGuard no_grad;
     torch::nn::init::xavier_uniform_(linear->weight);

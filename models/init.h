@@ -4,12 +4,14 @@
 // tiny test configs train as readily as the paper sizes.
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 namespace chimera::models {
 
 constexpr double kInitStd = 0.02;
 
 // A Linear layer with xavier-uniform weight and zero bias.
-torch::nn::Linear make_linear(int64_t in, int64_t out, bool bias = true);
+Linear make_linear(int64_t in, int64_t out, bool bias = true);
 
 // Fills `t` in place with N(0, std^2) truncated at +-2 std (no autograd).
 void trunc_normal_(torch::Tensor t, double std = kInitStd);

@@ -8,6 +8,8 @@
 // (models/student_memory.h): memory_tokens is the identity.
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/gru_gate.h"
 #include "models/kinaema_options.h"
 #include "models/student_memory.h"
@@ -41,7 +43,7 @@ class KinaemaImpl : public StudentMemoryImpl {
   KinaemaOptions options;
   torch::Tensor memory0_;     // (S, E)
   torch::Tensor slot_embed_;  // (S, E)
-  torch::nn::Linear correction_{nullptr};  // (E + obs_dim) -> E; input laid out [memory slot, õ_t]
+  Linear correction_{nullptr};  // (E + obs_dim) -> E; input laid out [memory slot, õ_t]
   torch::nn::ModuleList blocks_{nullptr};
   torch::nn::LayerNorm norm_{nullptr};
   GruGate gate_{nullptr};

@@ -8,6 +8,8 @@
 // The loss (models::mim_loss) is L2 on per-patch normalised pixels over masked patches only.
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/cross_attention.h"
 
 namespace chimera::models {
@@ -33,7 +35,7 @@ class MimHeadImpl : public torch::nn::Module {
   CrossAttention cross_attn_{nullptr};
   torch::nn::ModuleList blocks_{nullptr};
   torch::nn::LayerNorm norm_{nullptr};
-  torch::nn::Linear pred_{nullptr};
+  Linear pred_{nullptr};
 };
 TORCH_MODULE(MimHead);
 

@@ -3,6 +3,8 @@
 //   x (..., in) -> fc1 -> GELU -> fc2 -> (..., out)
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 namespace chimera::models {
 
 struct MlpOptions {
@@ -17,7 +19,7 @@ class MlpImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);  // (..., in) -> (..., out)
 
   MlpOptions options;
-  torch::nn::Linear fc1_{nullptr}, fc2_{nullptr};
+  Linear fc1_{nullptr}, fc2_{nullptr};
 };
 TORCH_MODULE(Mlp);
 

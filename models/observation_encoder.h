@@ -8,6 +8,8 @@
 // odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim).
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/mlp.h"
 #include "models/vit.h"
 
@@ -33,7 +35,7 @@ class ObservationEncoderImpl : public torch::nn::Module {
 
   ObservationEncoderOptions options;
   ViT vit_{nullptr};
-  torch::nn::Linear patch_proj_{nullptr};
+  Linear patch_proj_{nullptr};
   Mlp odom_mlp_{nullptr};
 };
 TORCH_MODULE(ObservationEncoder);

@@ -3,6 +3,8 @@
 //   x (N, L, D) -> (N, L, D)
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include "models/attention.h"
 
 namespace chimera::models {
@@ -19,8 +21,8 @@ class SelfAttentionImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x, const AttentionMask& mask = {});
 
   SelfAttentionOptions options;
-  torch::nn::Linear qkv_{nullptr};   // D -> 3D, output laid out (3, H, Dh)
-  torch::nn::Linear proj_{nullptr};  // D -> D
+  Linear qkv_{nullptr};   // D -> 3D, output laid out (3, H, Dh)
+  Linear proj_{nullptr};  // D -> D
 };
 TORCH_MODULE(SelfAttention);
 

@@ -13,6 +13,8 @@
 // The decoder attends to memory_->memory_tokens(m); for Kinaema that is m itself.
 #include <torch/torch.h>
 
+#include "models/linear.h"
+
 #include <memory>
 
 #include "models/activation_checkpoint.h"
@@ -77,7 +79,7 @@ class StudentModelImpl : public torch::nn::Module {
   ObservationEncoder obs_encoder_{nullptr};
   std::shared_ptr<StudentMemoryImpl> memory_;
   PoseDecoder decoder_{nullptr};
-  torch::nn::Linear distill_map_{nullptr};  // slot_dim -> distill_dim, see StudentModelOptions
+  Linear distill_map_{nullptr};  // slot_dim -> distill_dim, see StudentModelOptions
 
  private:
   bool checkpoint_update_ = false;

@@ -38,7 +38,7 @@ void TransformerBlockImpl::fold_layer_scale_from(const TransformerBlockImpl& sou
   if (!ls1_) return;
   TORCH_CHECK(source.ls1_ && source.ls2_, "TransformerBlock: fold source has no LayerScale");
   torch::NoGradGuard no_grad;
-  auto fold = [](torch::nn::Linear& dst, const torch::nn::Linear& src, const torch::Tensor& gamma) {
+  auto fold = [](Linear& dst, const Linear& src, const torch::Tensor& gamma) {
     dst->weight.copy_(src->weight * gamma.unsqueeze(1));  // W (out, in): row o scaled by gamma_o
     dst->bias.copy_(src->bias * gamma);
   };

@@ -8,6 +8,7 @@
 //   tokens (B, S, E) when E is a multiple of D (the decoder splits each slot into E / D),
 //          else (B, S, D) = to_tokens(M_t)
 // Parameters: memory0, decay_logit (S), proj (obs_dim -> S*E), [to_tokens].
+#include "models/linear.h"
 #include "models/student_memory.h"
 
 namespace chimera::models {
@@ -25,8 +26,8 @@ class EmaMemoryImpl : public StudentMemoryImpl {
   StudentMemoryOptions options;
   torch::Tensor memory0_;                 // (S, E)
   torch::Tensor decay_logit_;             // (S)
-  torch::nn::Linear proj_{nullptr};       // obs_dim -> S*E
-  torch::nn::Linear to_tokens_{nullptr};  // E -> D, only when E % D != 0
+  Linear proj_{nullptr};       // obs_dim -> S*E
+  Linear to_tokens_{nullptr};  // E -> D, only when E % D != 0
 };
 TORCH_MODULE(EmaMemory);
 

@@ -7,6 +7,7 @@
 //   tokens    (B, 1, H) when H is a multiple of D (the decoder splits it into H / D tokens),
 //             else (B, 1, D) = to_tokens(M_t)
 // Parameters: h0, cell (GRUCell obs_dim -> H), [to_tokens].
+#include "models/linear.h"
 #include "models/student_memory.h"
 
 namespace chimera::models {
@@ -23,7 +24,7 @@ class GruMemoryImpl : public StudentMemoryImpl {
   StudentMemoryOptions options;
   torch::Tensor h0_;                      // (H)
   torch::nn::GRUCell cell_{nullptr};      // obs_dim -> H
-  torch::nn::Linear to_tokens_{nullptr};  // H -> D, only when H % D != 0
+  Linear to_tokens_{nullptr};  // H -> D, only when H % D != 0
 };
 TORCH_MODULE(GruMemory);
 

@@ -14,6 +14,7 @@
 //   tokens    (B, 1, readout) when readout is a multiple of D, else (B, 1, D) = to_tokens(y)
 // Parameters: nu_log (N), theta_log (N), gamma_log (N), B (2N, obs_dim) rows [Re B; Im B],
 // C (readout, 2N) columns [Re C, -Im C] (so y = C [Re x; Im x]), [to_tokens].
+#include "models/linear.h"
 #include "models/student_memory.h"
 
 namespace chimera::models {
@@ -36,7 +37,7 @@ class LruMemoryImpl : public StudentMemoryImpl {
   torch::Tensor nu_log_, theta_log_, gamma_log_;  // (N)
   torch::Tensor b_;                               // (2N, obs_dim)
   torch::Tensor c_;                               // (readout, 2N)
-  torch::nn::Linear to_tokens_{nullptr};          // readout -> D, only when readout % D != 0
+  Linear to_tokens_{nullptr};          // readout -> D, only when readout % D != 0
 };
 TORCH_MODULE(LruMemory);
 

@@ -9,6 +9,7 @@
 //   tokens    (B, S, E) when E is a multiple of D, else (B, S, D) = to_tokens(M_t)
 // Parameters: memory0, blocks.{i}, patch_in (patch_dim -> E), odom_in (odom_dim -> E),
 // obs_pos (P + 1, E), norm_query, norm_obs, cross_attn, norm_mlp, mlp, [to_tokens].
+#include "models/linear.h"
 #include "models/cross_attention.h"
 #include "models/mlp.h"
 #include "models/student_memory.h"
@@ -29,12 +30,12 @@ class MoogMemoryImpl : public StudentMemoryImpl {
   StudentMemoryOptions options;
   torch::Tensor memory0_;  // (S, E)
   torch::nn::ModuleList blocks_{nullptr};
-  torch::nn::Linear patch_in_{nullptr}, odom_in_{nullptr};
+  Linear patch_in_{nullptr}, odom_in_{nullptr};
   torch::Tensor obs_pos_;  // (P + 1, E)
   torch::nn::LayerNorm norm_query_{nullptr}, norm_obs_{nullptr}, norm_mlp_{nullptr};
   CrossAttention cross_attn_{nullptr};
   Mlp mlp_{nullptr};
-  torch::nn::Linear to_tokens_{nullptr};  // E -> D, only when E % D != 0
+  Linear to_tokens_{nullptr};  // E -> D, only when E % D != 0
 };
 TORCH_MODULE(MoogMemory);
 

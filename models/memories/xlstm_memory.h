@@ -16,6 +16,7 @@
 //          XlstmState / unpack(). M_0 = zeros.
 // Parameters: norm, kv (obs_dim -> 2 H d), igate, fgate (obs_dim -> H), queries (H, R, d),
 // out_norm, [to_tokens].
+#include "models/linear.h"
 #include "models/student_memory.h"
 
 namespace chimera::models {
@@ -50,10 +51,10 @@ class XlstmMemoryImpl : public StudentMemoryImpl {
 
   StudentMemoryOptions options;
   torch::nn::LayerNorm norm_{nullptr};
-  torch::nn::Linear kv_{nullptr}, igate_{nullptr}, fgate_{nullptr};
+  Linear kv_{nullptr}, igate_{nullptr}, fgate_{nullptr};
   torch::Tensor queries_;  // (H, R, d)
   torch::nn::LayerNorm out_norm_{nullptr};
-  torch::nn::Linear to_tokens_{nullptr};  // d -> D, only when d % D != 0
+  Linear to_tokens_{nullptr};  // d -> D, only when d % D != 0
 };
 TORCH_MODULE(XlstmMemory);
 
