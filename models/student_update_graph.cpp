@@ -46,11 +46,43 @@ std::shared_ptr<StudentMemoryImpl> bf16_weight_copy(const StudentMemoryOptions& 
   return copy;
 }
 
+// The memory F and G run on with fp32 weights: a copy of `memory` whose parameters share the
+// masters' storage (set_data: in-place optimizer steps show at once, nothing to refresh) but are
+// leaves of their own. G's autograd::grad then reaches these fresh leaves, never the masters'
+// AccumulateGrad nodes: those may be kept alive by an earlier graph or by gradient hooks (the
+// GradReducer's) with the stream they were made on, and capturing G through them made the
+// legacy stream depend on the capturing one (cudaErrorStreamCaptureImplicit, H200 2026-12-20).
+std::shared_ptr<StudentMemoryImpl> aliasing_copy(const StudentMemoryImpl& memory, const StudentMemoryOptions& options,
+                                                 const torch::Device& device) {
+  std::shared_ptr<StudentMemoryImpl> copy;
+  {
+    const CpuGeneratorRestorer keep_cpu_rng;  // as bf16_weight_copy
+    copy = make_student_memory(options);
+  }
+  copy->to(device);
+  torch::NoGradGuard no_grad;
+  auto params = copy->named_parameters();
+  for (const auto& item : memory.named_parameters()) {
+    auto* target = params.find(item.key());
+    TORCH_CHECK(target, "TrainingUpdateGraph: the aliasing copy has no parameter ", item.key());
+    target->set_data(item.value());
+    target->requires_grad_(item.value().requires_grad());
+  }
+  auto buffers = copy->named_buffers();
+  for (const auto& item : memory.named_buffers()) {
+    auto* target = buffers.find(item.key());
+    TORCH_CHECK(target, "TrainingUpdateGraph: the aliasing copy has no buffer ", item.key());
+    target->set_data(item.value());
+  }
+  return copy;
+}
+
 }  // namespace
 
 struct TrainingUpdateGraph::State : torch::CustomClassHolder {
   std::shared_ptr<StudentMemoryImpl> source;  // the model's memory (fp32 master weights)
-  std::shared_ptr<StudentMemoryImpl> memory;  // what F and G run: source, or its bf16-weight copy
+  std::shared_ptr<StudentMemoryImpl> memory;  // what F and G run: the aliasing or the bf16-weight copy
+  bool aliased = false;                       // memory shares source's storage (nothing to refresh)
   std::vector<torch::Tensor> sources;         // source's trainable parameters (gradients go here)
   std::vector<uint32_t> source_versions;      // their version counters at the last refresh
   TrainingUpdateGraphOptions options;
@@ -130,7 +162,7 @@ struct TrainingUpdateGraph::State : torch::CustomClassHolder {
   // With a weight copy: copies the master weights in (in place: the graphs stay valid) when any
   // changed since the last time (an optimizer step, a checkpoint load bump their versions).
   void refresh_weights() {
-    if (memory == source) return;
+    if (aliased) return;
     bool changed = false;
     for (size_t k = 0; k < sources.size() && !changed; ++k) changed = sources[k]._version() != source_versions[k];
     if (!changed) return;
@@ -255,7 +287,9 @@ TrainingUpdateGraph::TrainingUpdateGraph(StudentModel model, const TrainingUpdat
   s.options = options;
   s.device = device;
   s.autocast = options.bf16 && device.is_cuda();
-  s.memory = s.autocast && options.bf16_weights ? bf16_weight_copy(model->options.memory, device) : s.source;
+  s.aliased = !(s.autocast && options.bf16_weights);
+  s.memory = s.aliased ? aliasing_copy(*s.source, model->options.memory, device)
+                       : bf16_weight_copy(model->options.memory, device);
   const auto source_params = s.source->named_parameters();
   const auto run_params = s.memory->named_parameters();
   TORCH_CHECK(source_params.size() == run_params.size(), "TrainingUpdateGraph: the weight copy has ",
