@@ -22,6 +22,10 @@ train:
   # over T+20 tokens keep their activations (~9 GB at batch 32, T=400): "full" would recompute
   # them too for ~+25% transformer FLOPs.
   activation_checkpointing: encoder
+  # 1024 frames per recomputed ViT chunk, not the default 256: bigger kernels, 50 -> 13 chunks
+  # per step at T=400. One H200, batch 32, T=400: 1342 ms vs 1653 ms per step, peak 27.3 vs 24.1 GB
+  # (docs/perf/2026-12-20-h200-bench). No checkpointing runs out of memory even on 141 GB.
+  recompute_chunk: 1024
   out: runs/paper-teacher
 optim:
   lr: 1.5e-4
