@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "models/linear.h"
 #include "trainer/bench/op_counter.h"
 
 namespace chimera::bench {
@@ -78,6 +79,38 @@ TEST(OpCounter, KernelsAreLeafOpsOtherThanViews) {
   EXPECT_TRUE(is_metadata_op("aten::view"));
   EXPECT_FALSE(is_metadata_op("aten::mm"));
   EXPECT_EQ(d.sum().item<float>(), 12.0f);
+}
+
+// Why models::Linear exists: on a 3-D input LibTorch's C++ torch::nn::Linear runs matmul and a
+// separate bias add_; ours runs at::linear, one addmm (the same values).
+TEST(OpCounter, ModelsLinearIsOneAddmmWhereTorchNnLinearAddsTheBiasSeparately) {
+  torch::manual_seed(0);
+  models::Linear ours(torch::nn::LinearOptions(8, 16));
+  torch::nn::Linear plain(torch::nn::LinearOptions(8, 16));
+  {
+    torch::NoGradGuard no_grad;
+    plain->weight.copy_(ours->weight);
+    plain->bias.copy_(ours->bias);
+  }
+  const auto x = torch::randn({2, 5, 8});
+  torch::Tensor a, b;
+  OpCounts n_ours, n_plain;
+  {
+    OpCounter counter;
+    a = ours(x);
+    n_ours = counter.counts();
+  }
+  {
+    OpCounter counter;
+    b = plain(x);
+    n_plain = counter.counts();
+  }
+  EXPECT_TRUE(torch::allclose(a, b, 1e-5, 1e-6));
+  EXPECT_EQ(n_ours.top_names.at("aten::linear"), 1);
+  EXPECT_EQ(n_plain.top_names.count("aten::linear"), 0u);
+  EXPECT_EQ(n_plain.top_names.at("aten::matmul"), 1);
+  EXPECT_EQ(n_plain.top_names.at("aten::add_"), 1);
+  EXPECT_NE(ours->as<torch::nn::Linear>(), nullptr);  // code that looks for torch::nn::Linear finds ours
 }
 
 TEST(OpCounter, CountsNothingAfterItStops) {
