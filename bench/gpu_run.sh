@@ -9,7 +9,10 @@
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
 # BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
 # binary can be given as CHIMERA_BIN to skip the build; BUILD_TARGET (e.g. "chimera chimera_models_tests") builds only those targets. CTEST_ARGS (e.g. "-R _CUDA") is passed
-# to ctest in the tests step.
+# to ctest in the tests step. GPU_RUN_BUDGET_S (seconds, default none) starts no step once that
+# much time has passed, so the packing below still runs inside a device call's limit.
+# At the end the logs, traces and other text files of OUT go into OUT/logs.tar.gz (the device
+# tool brings back at most 8 files); the bench JSONs and the packed tars stay beside it.
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 1
 out=${1:?usage: bench/gpu_run.sh OUT [STEP...]}
@@ -23,8 +26,13 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 NCCL_NVLS_ENABL
 [ -d .bundle ] && source scripts/offline_prefix.sh .bundle /tmp/chimera-prefix >/dev/null
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/device.txt"
 summary=()
+started=$(date +%s)
 for step in "${steps[@]}"; do
   t0=$(date +%s)
+  if [ "${GPU_RUN_BUDGET_S:-0}" -gt 0 ] && [ $((t0 - started)) -ge "${GPU_RUN_BUDGET_S}" ]; then
+    summary+=("$(printf '%-28s skipped (GPU_RUN_BUDGET_S)' "$step")")
+    continue
+  fi
   case "$step" in
     build)
       # shellcheck disable=SC2086  # BUILD_TARGET: several target names, split on purpose
@@ -63,4 +71,8 @@ for step in "${steps[@]}"; do
   esac
   summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")
 done
-printf '%s\n' "${summary[@]}"
+printf '%s\n' "${summary[@]}" | tee "$out/summary.txt"
+# Everything but the bench JSONs (top level) and tars into one archive (profile traces compress ~10x; the archive
+# must stay under the tool's 16 MB per file).
+(cd "$out" && find . -type f ! -regex '\./[^/]*\.json' ! -name '*.tar.gz' -print0 |
+  tar -czf logs.tar.gz --null -T - --remove-files && find . -mindepth 1 -type d -empty -delete)
