@@ -8,6 +8,7 @@
 
 #ifdef CHIMERA_HAS_CUDA
 #include <ATen/cuda/CUDAContext.h>
+#include <ATen/cuda/CUDAEvent.h>
 #include <ATen/cuda/CUDAGraph.h>
 #include <c10/cuda/CUDAGuard.h>
 #endif
@@ -26,6 +27,7 @@ struct StudentStepGraph::State {
   torch::Tensor input, odometry, goals, memory, pose;
 #ifdef CHIMERA_HAS_CUDA
   std::unique_ptr<at::cuda::CUDAGraph> graph;
+  std::optional<c10::cuda::CUDAStream> goal_stream;  // options.overlap_goals on CUDA
 #endif
 
   torch::Tensor next_memory() {
@@ -36,9 +38,34 @@ struct StudentStepGraph::State {
   // The step on the static buffers: memory <- update(memory, obs(input)); pose <- decode.
   void body() {
     torch::NoGradGuard no_grad;
+#ifdef CHIMERA_HAS_CUDA
+    if (goal_stream) return overlapped_body();
+#endif
     memory.copy_(next_memory());
     if (options.queries > 0) pose.copy_(model->decode(memory, goals));
   }
+#ifdef CHIMERA_HAS_CUDA
+  // body() with the goals encoded on goal_stream: fork (the goal stream waits for the inputs
+  // copied on the current stream), encode the goals there while the current stream encodes the
+  // frame and updates M, join before the decode. Under capture the events make the two chains
+  // parallel branches of one graph.
+  void overlapped_body() {
+    const auto main = c10::cuda::getCurrentCUDAStream(device.index());
+    at::cuda::CUDAEvent fork, join;
+    fork.record(main);
+    fork.block(*goal_stream);
+    torch::Tensor goal_tokens;
+    {
+      const c10::cuda::CUDAStreamGuard on_goal_stream(*goal_stream);
+      goal_tokens = model->encode_goals(goals);  // (B, Q, P, D)
+    }
+    memory.copy_(next_memory());
+    join.record(*goal_stream);
+    join.block(main);
+    goal_tokens.record_stream(main);  // made on the goal stream, last used on this one
+    pose.copy_(model->decode_tokens(memory, goal_tokens));
+  }
+#endif
 };
 
 StudentStepGraph::StudentStepGraph(StudentModel model, const StudentStepGraphOptions& options,
@@ -90,6 +117,8 @@ StudentStepGraph::StudentStepGraph(StudentModel model, const StudentStepGraphOpt
     if (options.queries > 0) s.pose = torch::empty_like(s.model->decode(next, s.goals));
   }
 #ifdef CHIMERA_HAS_CUDA
+  if (device.is_cuda() && options.overlap_goals && options.queries > 0)
+    s.goal_stream = at::cuda::getStreamFromPool(/*isHighPriority=*/false, device.index());
   if (device.is_cuda() && options.use_graph) {
     const c10::cuda::CUDAGuard device_guard(device);
     torch::cuda::synchronize(device.index());

@@ -48,6 +48,10 @@ struct StudentStepGraphOptions {
   // Kinaema only, without encode_frame: the step input is project_observations(õ_t) (B, E) (the
   // memory-independent half of the correction layer), which project() computes for all steps.
   bool projected_obs = false;
+  // CUDA, queries > 0: the goal images are encoded on a second stream beside the frame
+  // encoding and the memory update (they do not depend on M_t), joined before the decode; in
+  // the graph the two chains are parallel branches. Off by default until measured on a GPU.
+  bool overlap_goals = false;
   int64_t warmup = 3;     // eager steps on a side stream before capture
   bool use_graph = true;  // false = eager even on CUDA (for comparisons)
 };

@@ -104,6 +104,37 @@ TEST(StudentStepGraph, GraphEqualsEager_CUDA) {
   }
 }
 
+// The goals encoded on a second stream (a parallel branch of the graph) give what the plain
+// graph gives, eagerly and graphed: the join orders the decode after both branches.
+TEST(StudentStepGraph, OverlappedGoalEncodingEqualsThePlainStep_CUDA) {
+  SKIP_WITHOUT_CUDA();
+  torch::manual_seed(6);
+  StudentModel s(testing::tiny_student_options());
+  s->to(torch::kCUDA);
+  const auto f = torch::TensorOptions().device(torch::kCUDA);
+  const auto images = torch::randn({2, 6, 3, 28, 28}, f), odom = torch::randn({2, 6, 7}, f);
+  for (bool graph : {false, true}) {
+    StudentStepGraphOptions o;
+    o.batch = 2;
+    o.encode_frame = true;
+    o.queries = 3;
+    o.bf16 = true;
+    o.use_graph = graph;
+    StudentStepGraph plain(s, o, torch::kCUDA);
+    o.overlap_goals = true;
+    StudentStepGraph overlapped(s, o, torch::kCUDA, plain.runner());
+    ASSERT_EQ(overlapped.graphed(), graph);
+    plain.reset(s->init_memory(2));
+    overlapped.reset(s->init_memory(2));
+    for (int64_t t = 0; t < 6; ++t) {
+      const auto goals = torch::randn({2, 3, 3, 28, 28}, f);  // new goals every step: a stale branch would show
+      const auto a = overlapped.step(images.select(1, t), odom.select(1, t), goals).clone();
+      const auto b = plain.step(images.select(1, t), odom.select(1, t), goals).clone();
+      EXPECT_TRUE(torch::allclose(a.to(torch::kFloat), b.to(torch::kFloat), 1e-3, 1e-5)) << "graph " << graph << " step " << t;
+    }
+  }
+}
+
 TEST(StudentRollout, GraphedTrajectoryEqualsUpdateLoop_CUDA) {
   SKIP_WITHOUT_CUDA();
   torch::manual_seed(6);

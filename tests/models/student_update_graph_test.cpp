@@ -153,6 +153,20 @@ void graph_equals_eager(bool bf16, double rtol, double atol) {
     EXPECT_FALSE(eager.graphed());
     EXPECT_TRUE(torch::allclose(actual.final_memory, expected.final_memory, rtol, atol));
     expect_same_grads(expected.grads, actual.grads, rtol, atol);
+    if (bf16) {
+      // Which side is off when the two disagree (an H200 run, 2026-12-20, had them ~5 % apart
+      // while the graph matched autocast on the fp32 masters to 1e-3): both against the masters.
+      TrainingRollout masters(s, cuda, true, /*use_graph=*/false, /*bf16_weights=*/false);
+      const auto reference = run_rollout(s, obs, goals, &masters);
+      {
+        SCOPED_TRACE("eager bodies on the bf16 copy vs autocast on the masters");
+        expect_same_grads(reference.grads, expected.grads, rtol, atol);
+      }
+      {
+        SCOPED_TRACE("graph on the bf16 copy vs autocast on the masters");
+        expect_same_grads(reference.grads, actual.grads, rtol, atol);
+      }
+    }
     // And a second step through the same graphs (replay after the optimizer changed the weights).
     {
       torch::NoGradGuard no_grad;

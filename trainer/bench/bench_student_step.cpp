@@ -6,7 +6,9 @@
 //   graph   the step replayed as one CUDA graph (models/student_step_graph.h), by default (CUDA
 //           with bf16) on a bf16 copy of the weights without autocast, the Kinaema gate's hidden
 //           products fused: no per-step weight casts, the step reads each weight once, as the
-//           bandwidth limit assumes. --fp32-weights: on the fp32 master weights under autocast.
+//           bandwidth limit assumes. --fp32-weights: on the fp32 master weights under autocast;
+//   graph-overlap  (CUDA) as graph, the goal images encoded on a second stream beside the frame
+//           encoding and the update (StudentStepGraphOptions::overlap_goals).
 // Beside each: the weight-bandwidth limit = weight bytes / --bandwidth (bf16: 2 bytes per
 // parameter), the floor for batch 1 where every weight is read once per step; and the ATen ops
 // one step calls on the host (eager: about the kernels it launches).
@@ -45,9 +47,12 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
   struct Variant {
     std::string name;
     bool graph;
+    bool overlap_goals;
   };
-  std::vector<Variant> variants = {{"eager", false}};
-  if (args.graph) variants.push_back({"graph", true});
+  std::vector<Variant> variants = {{"eager", false, false}};
+  if (args.graph) variants.push_back({"graph", true, false});
+  // The goals encoded on a second stream, a parallel branch of the graph (CUDA only).
+  if (args.graph && device.is_cuda()) variants.push_back({"graph-overlap", true, true});
   const int64_t wbytes = weight_bytes(*student, bf16);
 
   for (const auto& variant : variants) {
@@ -81,6 +86,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
         so.queries = 1;
         so.bf16 = bf16;
         so.bf16_weights = args.bf16_weights;
+        so.overlap_goals = variant.overlap_goals;
         graph = std::make_unique<models::StudentStepGraph>(student, so, device);
         graphed = graph->graphed();
         // Inputs in the step's own dtype, so timing excludes the fp32 -> bf16 input casts.
