@@ -228,17 +228,21 @@ torch::Tensor EpisodeFile::read_rgb_at(int64_t e, const std::vector<int64_t>& st
     if (s < 0 || s >= info_.lengths[e])
       throw DataError(path_ + ": " + schema::kFramesRgb + ": step " + std::to_string(s) + " outside episode " +
                       std::to_string(e));
+  return read_image_rows(lock, direct_rgb_.get(), schema::kFramesRgb, e, steps);
+}
+
+torch::Tensor EpisodeFile::read_image_rows(std::unique_lock<std::mutex>& lock, const DirectFrames* direct,
+                                           const char* name, int64_t e, const std::vector<int64_t>& rows) {
   const auto S = info_.image_size;
-  const int64_t n = static_cast<int64_t>(steps.size());
-  if (direct_rgb_) {
+  const int64_t n = static_cast<int64_t>(rows.size());
+  if (direct) {
     lock.unlock();  // the allocation and the read need no HDF5
     auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
-    direct_rgb_->read(e, steps, out.data_ptr<uint8_t>());
+    direct->read(e, rows, out.data_ptr<uint8_t>());
     return out;
   }
   auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
-  read_rows(schema::kFramesRgb, H5T_NATIVE_UINT8, e, steps, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
-            out.data_ptr());
+  read_rows(name, H5T_NATIVE_UINT8, e, rows, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3}, out.data_ptr());
   return out;
 }
 
@@ -270,18 +274,7 @@ torch::Tensor EpisodeFile::read_alt_rgb_at(int64_t e, const std::vector<int64_t>
   for (int64_t a : indices)
     if (a < 0 || a >= info_.alt_per_episode)
       throw DataError(path_ + ": " + schema::kAltRgb + ": view " + std::to_string(a) + " out of range");
-  const auto S = info_.image_size;
-  const int64_t n = static_cast<int64_t>(indices.size());
-  if (direct_alt_) {
-    lock.unlock();  // the allocation and the read need no HDF5
-    auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
-    direct_alt_->read(e, indices, out.data_ptr<uint8_t>());
-    return out;
-  }
-  auto out = torch::empty({n, S, S, 3}, torch::kUInt8);
-  read_rows(schema::kAltRgb, H5T_NATIVE_UINT8, e, indices, {static_cast<hsize_t>(S), static_cast<hsize_t>(S), 3},
-            out.data_ptr());
-  return out;
+  return read_image_rows(lock, direct_alt_.get(), schema::kAltRgb, e, indices);
 }
 
 torch::Tensor EpisodeFile::read_alt_poses(int64_t e) {

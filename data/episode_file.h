@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -76,6 +77,10 @@ class EpisodeFile {
                  const std::vector<hsize_t>& inner, void* out);
   void read_range(const char* name, hid_t mem_type, int64_t e, int64_t start, int64_t count,
                   const std::vector<hsize_t>& inner, void* out);
+  // Images `rows` of episode e of `name` (N, R, S, S, 3) -> (rows, S, S, 3) uint8, with `direct`
+  // when it exists (`lock`, the held HDF5 lock, released first), else through HDF5.
+  torch::Tensor read_image_rows(std::unique_lock<std::mutex>& lock, const DirectFrames* direct, const char* name,
+                                int64_t e, const std::vector<int64_t>& rows);
 
   std::string path_;
   int64_t chunk_cache_mb_;

@@ -6,14 +6,18 @@
 namespace chimera::models {
 namespace {
 
-// Folds `block` (named `name` in the copy) from the same-named block of `source`.
-void fold_block(TransformerBlockImpl& block, const StudentModel& source, const std::string& name) {
-  const auto modules = source->named_modules();
-  const auto* found = modules.find(name);
-  TORCH_CHECK(found, "inference copy: no module ", name, " in the source");
-  auto from = std::dynamic_pointer_cast<TransformerBlockImpl>(*found);
-  TORCH_CHECK(from, "inference copy: ", name, " is not a transformer block in the source");
-  block.fold_layer_scale_from(*from);
+// Folds the LayerScale of the copy's transformer blocks (only those folded before, with
+// `only_folded`) from the same-named blocks of `source`.
+void fold_blocks(const StudentModel& copy, const StudentModel& source, bool only_folded) {
+  const auto sources = source->named_modules();
+  for (const auto& item : copy->named_modules()) {
+    auto block = std::dynamic_pointer_cast<TransformerBlockImpl>(item.value());
+    if (!block || (only_folded && !block->layer_scale_folded())) continue;
+    const auto* found = sources.find(item.key());
+    auto from = found ? std::dynamic_pointer_cast<TransformerBlockImpl>(*found) : nullptr;
+    TORCH_CHECK(from, "inference copy: no transformer block ", item.key(), " in the source");
+    block->fold_layer_scale_from(*from);
+  }
 }
 
 }  // namespace
@@ -47,17 +51,11 @@ void refresh_inference_copy(const StudentModel& copy, const StudentModel& source
     TORCH_CHECK(target, "inference copy: no buffer ", item.key());
     target->copy_(item.value());
   }
-  // The raw values just copied into folded blocks' proj / fc2 are scaled again.
-  for (const auto& item : copy->named_modules()) {
-    auto block = std::dynamic_pointer_cast<TransformerBlockImpl>(item.value());
-    if (block && block->layer_scale_folded()) fold_block(*block, source, item.key());
-  }
+  fold_blocks(copy, source, /*only_folded=*/true);  // the raw proj / fc2 values just copied, scaled again
 }
 
 void fold_layer_scales(const StudentModel& copy, const StudentModel& source) {
-  for (const auto& item : copy->named_modules()) {
-    if (auto block = std::dynamic_pointer_cast<TransformerBlockImpl>(item.value())) fold_block(*block, source, item.key());
-  }
+  fold_blocks(copy, source, /*only_folded=*/false);
 }
 
 void fuse_memory_gate(const StudentModel& model) {

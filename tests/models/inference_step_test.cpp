@@ -90,9 +90,10 @@ TEST(InferenceCopy, SameParametersFusedGateFoldedLayerScaleSameOutputs) {
       EXPECT_TRUE(torch::equal(*other, item.value())) << item.key();
       continue;
     }
-    ++folded;  // W' = gamma_o * W[o, :], b' = gamma * b, gamma from ls1 (proj) or ls2 (fc2)
-    const std::string block = item.key().substr(0, item.key().find(item.key().find("attn.") != std::string::npos ? "attn." : "mlp."));
-    const auto gamma = src[block + (item.key().find("attn.") != std::string::npos ? "ls1.gamma" : "ls2.gamma")];
+    ++folded;  // W' = gamma_o * W[o, :], b' = gamma * b, gamma from ls1 (attn.proj) or ls2 (mlp.fc2)
+    const bool attn = item.key().find("attn.proj.") != std::string::npos;
+    const std::string block = item.key().substr(0, item.key().find(attn ? "attn.proj." : "mlp.fc2."));
+    const auto gamma = src[block + (attn ? "ls1.gamma" : "ls2.gamma")];
     const auto expected = item.value().dim() == 2 ? item.value() * gamma.unsqueeze(1) : item.value() * gamma;
     EXPECT_TRUE(torch::allclose(*other, expected, 1e-6, 1e-7)) << item.key();
     EXPECT_FALSE(torch::allclose(*other, item.value())) << item.key();

@@ -64,12 +64,12 @@ TEST(OpCounter, DifferencesSplitPhasesAndOnlyOneCounterAtATime) {
   EXPECT_THROW(OpCounter another, c10::Error);
 }
 
-TEST(OpCounter, KernelsAreLeafOpsOtherThanViews) {
+TEST(OpCounter, KernelsAreTheInnermostOpsOtherThanViews) {
   const auto a = torch::ones({2, 3}), b = torch::ones({3, 2});
   OpCounter counter;
   auto c = a.t();        // aten::t: a view, no kernel
   c = c.reshape({6});        // t() is not contiguous: reshape clones it (one copy_)
-  auto d = torch::mm(a, b);  // one kernel (its output's allocation nested inside is none)
+  auto d = torch::mm(a, b);  // one kernel (the allocation nested inside it is no kernel)
   const OpCounts n = counter.counts();
   EXPECT_EQ(n.kernel_names.count("aten::t"), 0u);
   EXPECT_EQ(n.kernel_names.at("aten::mm"), 1);
