@@ -72,7 +72,7 @@ for step in "${steps[@]}"; do
   summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")
 done
 printf '%s\n' "${summary[@]}" | tee "$out/summary.txt"
-# Everything but the bench JSONs (top level) and tars into one archive (profile traces compress ~10x; the archive
-# must stay under the tool's 16 MB per file).
-(cd "$out" && find . -type f ! -regex '\./[^/]*\.json' ! -name '*.tar.gz' -print0 |
+# Everything but the bench JSONs (top level) and tars (the packed binary, repro's run tars: each its own file
+# of < 16 MB) into one archive (profile traces compress ~10x; it must stay under the tool's 16 MB per file).
+(cd "$out" && find . -type f ! -regex '\./[^/]*\.json' ! -name '*.tar' ! -name '*.tar.gz' -print0 |
   tar -czf logs.tar.gz --null -T - --remove-files && find . -mindepth 1 -type d -empty -delete)
