@@ -72,6 +72,15 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     for model in models:
         assert [row["seq_len"] for row in model["table"]] == [16, 48], model["table"]
     assert (root / "eval" / "report.md").read_text().count("|") > 10
+    # Beside the report: every model against the prior, each Chimera run against Kinaema and the
+    # teacher (markdown tables, one row per length and threshold).
+    prior = (root / "eval" / "prior_baseline.md").read_text()
+    for name in ("LBHT (teacher)", "History Transformer", "[chimera-lambda-0.01]", "Kinaema"):
+        assert name in prior, prior
+    for run in ("chimera", "chimera-lambda-0.01"):
+        for other in ("kinaema", "teacher"):
+            compared = (root / "eval" / f"compare-{run}-vs-{other}.md").read_text()
+            assert f"[{run}]" in compared and compared.count("\n|") >= 6, compared
 
     # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
     # teacher is already at its last step and trains no further.
@@ -80,6 +89,10 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
         assert 0 < tar.stat().st_size < 16 * 2**20, tar
     with tarfile.open(tmp_path / "packed" / "repro-meta.tar") as meta:
         assert "teacher-check/results.json" in meta.getnames()
+        assert "eval/compare-chimera-vs-kinaema.md" in meta.getnames()
+        assert "eval/predictions.h5" not in meta.getnames()  # in a tar of its own
+    with tarfile.open(tmp_path / "packed" / "repro-predictions.tar") as predictions:
+        assert predictions.getnames() == ["eval/predictions.h5"]
     fresh = tmp_path / "fresh"
     r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
