@@ -35,7 +35,7 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
     # A tiny teacher trained for seconds is at the prior: a margin of -100 points lets any pass.
     r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache", "chimera+chimera@0.01+kinaema",
-              "eval", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100")
+              "eval", "eval-train-motion", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     # The check evaluated the teacher on held-out val scenes at the student's longest T.
     check = json.loads((root / "teacher-check" / "results.json").read_text())
@@ -77,10 +77,16 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     prior = (root / "eval" / "prior_baseline.md").read_text()
     for name in ("LBHT (teacher)", "History Transformer", "[chimera-lambda-0.01]", "Kinaema"):
         assert name in prior, prior
-    for run in ("chimera", "chimera-lambda-0.01"):
-        for other in ("kinaema", "teacher"):
-            compared = (root / "eval" / f"compare-{run}-vs-{other}.md").read_text()
-            assert f"[{run}]" in compared and compared.count("\n|") >= 6, compared
+    for out in ("eval", "eval-train-motion"):
+        for run in ("chimera", "chimera-lambda-0.01"):
+            for other in ("kinaema", "teacher"):
+                compared = (root / out / f"compare-{run}-vs-{other}.md").read_text()
+                assert f"[{run}]" in compared and compared.count("\n|") >= 6, compared
+    # The training-motion eval: held-out val scenes of the test's size (the overrides' 6 x 48 here).
+    train_motion = json.loads((root / "eval-train-motion" / "results.json").read_text())
+    assert [m["name"] for m in train_motion["models"]] == [m["name"] for m in models]
+    assert "**val** split" in (root / "eval-train-motion" / "report.md").read_text()
+    assert "simulate: 6 val episodes x 48 steps" in (root / "logs" / "simulate-val-long.log").read_text()
 
     # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
     # teacher is already at its last step and trains no further.
@@ -90,9 +96,12 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     with tarfile.open(tmp_path / "packed" / "repro-meta.tar") as meta:
         assert "teacher-check/results.json" in meta.getnames()
         assert "eval/compare-chimera-vs-kinaema.md" in meta.getnames()
-        assert "eval/predictions.h5" not in meta.getnames()  # in a tar of its own
-    with tarfile.open(tmp_path / "packed" / "repro-predictions.tar") as predictions:
-        assert predictions.getnames() == ["eval/predictions.h5"]
+        assert "eval-train-motion/prior_baseline.md" in meta.getnames()
+        for out in ("eval", "eval-train-motion"):
+            assert f"{out}/predictions.h5" not in meta.getnames()  # in tars of their own
+    for out in ("eval", "eval-train-motion"):
+        with tarfile.open(tmp_path / "packed" / f"repro-{out}-predictions.tar") as predictions:
+            assert predictions.getnames() == [f"{out}/predictions.h5"]
     fresh = tmp_path / "fresh"
     r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]

@@ -1,0 +1,86 @@
+# Issue 13: the paper's Table 1 on Chimera's own simulator, sized for one H100 in a few
+# chunks of < 10 min (scripts/repro.sh runs the stages; docs/results/ holds the outcome).
+# Every checkpoint (weights + AdamW state + RNG) stays under 16 MB so it can move between
+# machines: ~1.2M teacher parameters, ~0.9M student parameters.
+# Ratios kept from the paper: teacher deeper than the student (4 vs 2 layers), teacher
+# trained on longer sequences (T ~ U[25, 400] after its length curriculum) than the student
+# (T ~ U[50, 200]), B = 20 bottleneck tokens = 20 memory slots, N = 4 segments,
+# lambda = 0.001, cache stride 5, test sequences 4x the student's longest (800), test-shift motion
+# (25 cm / 10 deg) on held-out test scenes, batch 32.
+data:
+  train: datasets/repro/train.h5
+  val: datasets/repro/val.h5
+  test: datasets/repro/test.h5
+  episodes: 2000        # train split; scripts/repro.sh makes 100 test episodes of 800 steps
+  episode_length: 400
+  alt_per_episode: 100
+  image_size: 56
+  loader_threads: 6
+  prefetch_batches: 6
+model:
+  encoder:
+    embed_dim: 64
+    depth: 2
+    heads: 2
+    pos_grid: 4
+    patch_proj_dim: 8
+    odom_dim: 16
+  student:
+    slots: 20
+    dim: 128
+    layers: 2
+    heads: 4
+    gru_layers: 2
+  teacher:
+    tokens: 20
+    dim: 128
+    layers: 4
+    heads: 4
+  decoder:
+    dim: 64
+    blocks: 1
+    heads: 2
+    head_hidden: 64
+    mim_blocks: 1
+train:
+  min_len: 25           # scripts/repro.sh holds T = 25 first, then ramps to 400 (length_hold/ramp_steps)
+  max_len: 400
+  batch_size: 32
+  epochs: 100           # scripts/repro.sh sets train.steps from a timed calibration
+  queries: 16
+  log_every: 50
+  max_minutes: 7
+  activation_checkpointing: none  # small models: memory is no issue, recompute would cost time
+  out: runs/repro/teacher
+distill:
+  min_len: 50
+  max_len: 200
+  segments: 4
+  # The paper's lambda. L_dist sums |M - B~| over S x E values (20 x 128 here, 20 x 3072 there),
+  # so the paper's weight per value is lambda = 0.024 at this size; on the CPU 0.001 had no
+  # measurable effect and 0.01 / 0.024 helped (docs/results/2026-12-18-cpu-table1). Sweep it:
+  # scripts/repro.sh chimera+chimera@0.01+chimera@0.024+kinaema.
+  weight: 0.001
+  queries: 16
+  teacher: cache
+  teacher_checkpoint: runs/repro/teacher
+  cache: runs/repro/cache
+  epochs: 100
+  out: runs/repro/chimera
+cache:
+  stride: 5
+  dtype: float16
+  prefix_batch: 32
+  out: runs/repro/cache
+optim:
+  lr: 1.0e-3
+  min_lr: 1.0e-6
+  warmup_epochs: 2
+checkpoint:
+  every_steps: 250
+  keep: 1
+monitoring:
+  enabled: false
+eval:
+  seq_lens: [200, 800]
+  out: runs/repro/eval
