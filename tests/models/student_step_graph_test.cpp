@@ -68,20 +68,36 @@ TEST(StudentRollout, CpuTrajectoryEqualsUpdateLoop) {
   EXPECT_TRUE(torch::allclose(sparse[2], m, 1e-5, 1e-6));
 }
 
-TEST(StudentStepGraph, GraphEqualsEager_CUDA) {
-  SKIP_WITHOUT_CUDA();
-  torch::manual_seed(5);
-  StudentModel s(testing::tiny_student_options());
-  s->to(torch::kCUDA);
-  const auto f = torch::TensorOptions().device(torch::kCUDA);
-  const auto images = torch::randn({2, 6, 3, 28, 28}, f), odom = torch::randn({2, 6, 7}, f);
-  const auto goals = torch::randn({2, 3, 3, 28, 28}, f);
-  for (bool bf16 : {false, true}) {
+// The CUDA tests' setup: a tiny student on the GPU, 6 steps of frames and odometry for batch 2,
+// and a step that encodes the frame itself and decodes 3 goal images.
+struct CudaSteps {
+  StudentModel s{nullptr};
+  torch::TensorOptions f = torch::TensorOptions().device(torch::kCUDA);
+  torch::Tensor images, odom;
+  explicit CudaSteps(uint64_t seed) {
+    torch::manual_seed(seed);
+    s = StudentModel(testing::tiny_student_options());
+    s->to(torch::kCUDA);
+    images = torch::randn({2, 6, 3, 28, 28}, f);
+    odom = torch::randn({2, 6, 7}, f);
+  }
+  StudentStepGraphOptions options(bool bf16) const {
     StudentStepGraphOptions o;
     o.batch = 2;
     o.encode_frame = true;
     o.queries = 3;
     o.bf16 = bf16;
+    return o;
+  }
+};
+
+TEST(StudentStepGraph, GraphEqualsEager_CUDA) {
+  SKIP_WITHOUT_CUDA();
+  CudaSteps c(5);
+  auto& [s, f, images, odom] = c;
+  const auto goals = torch::randn({2, 3, 3, 28, 28}, f);
+  for (bool bf16 : {false, true}) {
+    auto o = c.options(bf16);
     StudentStepGraph graphed(s, o, torch::kCUDA);
     o.use_graph = false;
     StudentStepGraph eager(s, o, torch::kCUDA);
@@ -108,17 +124,10 @@ TEST(StudentStepGraph, GraphEqualsEager_CUDA) {
 // graph gives, eagerly and graphed: the join orders the decode after both branches.
 TEST(StudentStepGraph, OverlappedGoalEncodingEqualsThePlainStep_CUDA) {
   SKIP_WITHOUT_CUDA();
-  torch::manual_seed(6);
-  StudentModel s(testing::tiny_student_options());
-  s->to(torch::kCUDA);
-  const auto f = torch::TensorOptions().device(torch::kCUDA);
-  const auto images = torch::randn({2, 6, 3, 28, 28}, f), odom = torch::randn({2, 6, 7}, f);
+  CudaSteps c(6);
+  auto& [s, f, images, odom] = c;
   for (bool graph : {false, true}) {
-    StudentStepGraphOptions o;
-    o.batch = 2;
-    o.encode_frame = true;
-    o.queries = 3;
-    o.bf16 = true;
+    auto o = c.options(/*bf16=*/true);
     o.use_graph = graph;
     StudentStepGraph plain(s, o, torch::kCUDA);
     o.overlap_goals = true;
