@@ -3,11 +3,14 @@
 # distilled from its cached bottleneck, Kinaema baseline (same student, lambda = 0), eval.
 #   scripts/repro.sh STAGE...     stages run in order; "a+b" runs a and b at the same time
 # STAGE: data | calibrate | teacher | history | teacher-check | cache | chimera | chimera@W | kinaema | eval |
-#        eval-train-motion | pack DIR | unpack DIR
+#        eval-train-motion | pack DIR | unpack DIR, and a student stage at another seed: STUDENT.sN
 # history is the History Transformer baseline (the teacher without its bottleneck, paper Table 3),
 # trained in ROOT/history on the teacher's schedule ("teacher+history" runs both at once).
 # chimera@W is Chimera at distill.weight (lambda) W in ROOT/chimera-lambda-W, beside the config's
 # lambda in ROOT/chimera: a lambda sweep, e.g. "chimera+chimera@0.01+kinaema" runs three at once.
+# STUDENT.sN (chimera.s2, chimera@0.01.s2, kinaema.s2) trains that student with train.seed = N in
+# its folder + "-seed-N": a second seed side by side ("chimera+kinaema+chimera.s2+kinaema.s2"), and
+# eval compares each Chimera run with the Kinaema run of its own seed (the plain one without it).
 # teacher-check evaluates the teacher on REPRO_CHECK_EPISODES (50) held-out val scenes at
 # distill.max_len and fails, stopping the stages after it, unless it is more than
 # REPRO_TEACHER_MARGIN (5) points above the observation-blind prior at 2m/90 (prior_baseline.py).
@@ -27,6 +30,12 @@
 # REPRO_CALIBRATED_RATES="TEACHER_FULL TEACHER_SHORT STUDENT" (seq/s, as steps.env records
 # them) skips the timing, e.g. to reuse another machine's calibration. Later stages read
 # steps.env, so every chunk of a run uses the same schedule.
+# REPRO_STUDENT_BATCH (default: the config's train.batch_size) is the students' batch, for
+# calibrate's timing, their step count and their training: on a GPU the small students are
+# host-bound (four side by side ran as fast as one, docs/results/2026-12-20-h200), so a larger
+# batch costs little time per step and trains on more sequences. steps.env records it
+# (STUDENT_BATCH); a later chunk given another batch stops with an error instead of training on
+# a schedule timed for the other one.
 # The teacher learns on short sequences first (docs/results/2026-12-18-cpu-teacher-checks §5):
 # it holds T = train.min_len for REPRO_TEACHER_HOLD of its steps (default 0.3), then ramps the
 # longest T to train.max_len over the next REPRO_TEACHER_RAMP (default 0.4); calibrate writes
@@ -84,6 +93,12 @@ stage() {
     cache)
       run_logged cache "$chimera" build-cache --config "$config" "${extra[@]}" "${data_keys[@]}" \
         "distill.teacher_checkpoint=$root/teacher" "cache.out=$root/cache" ;;
+    *.s*)  # a student at another seed (before chimera@*, which would take "chimera@0.01.s2" as lambda "0.01.s2")
+      local seed=${1##*.s}
+      [[ $seed =~ ^[0-9]+$ && ${1%.s*} =~ ^(chimera|chimera@.*|kinaema)$ ]] ||
+        { echo "repro: stage $1: STUDENT.sN needs a student stage (chimera, chimera@W, kinaema) and a number N" >&2; return 2; }
+      local seed_suffix="-seed-$seed" seed_key="train.seed=$seed"  # read by student_stage (bash scopes locals dynamically)
+      stage "${1%.s*}" ;;
     chimera) student_stage chimera "${teacher_keys[@]}" ;;
     chimera@*) student_stage "chimera-lambda-${1#chimera@}" "${teacher_keys[@]}" "distill.weight=${1#chimera@}" ;;
     kinaema) student_stage kinaema distill.weight=0 ;;
@@ -146,19 +161,32 @@ teacher_check() {  # fails unless the teacher beats the prior on held-out scenes
 
 analyse_eval() {  # DIR: beside an eval's report, from its predictions.h5 (read where it was written: it
   # can be too large to move): every model against the observation-blind prior, and each Chimera
-  # run against Kinaema and against the teacher (paired bootstrap over the episodes)
-  local dir=$1 chimeras=() run name pair
+  # run against the Kinaema run of its seed and against the teacher (paired bootstrap over the episodes)
+  local dir=$1 chimeras=() kinaemas=() run kinaema seed
   analysis "$dir/prior_baseline.md" scripts/prior_baseline.py "$dir/predictions.h5" --markdown || return
-  for run in $(run_dirs); do [[ $run == chimera* ]] && chimeras+=("$run"); done
-  for run in "${chimeras[@]}"; do
-    name="[$run]"  # the report names a Chimera run by its folder only when there are several
-    [ ${#chimeras[@]} -eq 1 ] && name=Chimera
-    for pair in kinaema:Kinaema teacher:LBHT; do  # FOLDER:NAME of the model it is compared with
-      [ -d "$root/${pair%%:*}" ] || continue
-      analysis "$dir/compare-$run-vs-${pair%%:*}.md" scripts/compare_models.py "$dir/predictions.h5" "$name" \
-        "${pair#*:}" --markdown || return
-    done
+  for run in $(run_dirs); do
+    [[ $run == chimera* ]] && chimeras+=("$run")
+    [[ $run == kinaema* ]] && kinaemas+=("$run")
   done
+  for run in "${chimeras[@]}"; do
+    seed=""
+    [[ $run == *-seed-* ]] && seed="-seed-${run##*-seed-}"
+    kinaema=kinaema$seed  # the baseline of the same seed, else the plain one
+    [ -d "$root/$kinaema" ] || kinaema=kinaema
+    if [ -d "$root/$kinaema" ]; then
+      analysis "$dir/compare-$run-vs-$kinaema.md" scripts/compare_models.py "$dir/predictions.h5" \
+        "$(report_name "$run" Chimera ${#chimeras[@]})" "$(report_name "$kinaema" Kinaema ${#kinaemas[@]})" \
+        --markdown || return
+    fi
+    [ -d "$root/teacher" ] || continue
+    analysis "$dir/compare-$run-vs-teacher.md" scripts/compare_models.py "$dir/predictions.h5" \
+      "$(report_name "$run" Chimera ${#chimeras[@]})" LBHT --markdown || return
+  done
+}
+
+report_name() {  # RUN NAME COUNT: how compare_models.py finds RUN in a report: by its model's NAME, or,
+  # when the report holds COUNT > 1 runs of that model (named "NAME [folder]"), by its folder
+  if [ "$3" -eq 1 ]; then echo "$2"; else echo "[$1]"; fi
 }
 
 analysis() {  # FILE SCRIPT ARGS...: python3 SCRIPT's output in FILE, or fail naming it
@@ -171,16 +199,18 @@ analysis() {  # FILE SCRIPT ARGS...: python3 SCRIPT's output in FILE, or fail na
   return 1
 }
 
-student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME
-  local name=$1
+student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME, or at
+  # another seed (a STUDENT.sN stage's seed_suffix and seed_key) in ROOT/NAME-seed-N
+  local name=$1${seed_suffix:-}
   shift
-  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" \
-    checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@"
+  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" "${student_batch[@]}" \
+    checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@" \
+    ${seed_key:+"$seed_key"}
 }
 
-run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, Kinaema
+run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, the Kinaema runs
   local run
-  for run in teacher history chimera "$root"/chimera-lambda-* kinaema; do
+  for run in teacher history chimera "$root"/chimera-seed-* "$root"/chimera-lambda-* kinaema "$root"/kinaema-seed-*; do
     run=${run##*/}
     [ -d "$root/$run" ] && echo "$run"
   done
@@ -208,7 +238,7 @@ measure_rates() {  # prints "TEACHER_FULL TEACHER_SHORT STUDENT" in seq/s, or fa
       { echo "repro: calibrate: teacher failed (see $root/logs/calibrate-teacher-$k.log)" >&2; return 1; }
   done
   for ((k = 1; k <= students; k++)); do
-    "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" distill.weight=0 \
+    "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" distill.weight=0 "${student_batch[@]}" \
       "distill.out=$scratch/student-$k" "train.steps=$n_student" train.log_every=$((n_student / 3)) \
       >"$root/logs/calibrate-student-$k.log" 2>&1 &
     pids+=($!)
@@ -232,7 +262,10 @@ calibrate() {  # write ROOT/steps.env from measured (or given) rates
   # A teacher step's time per sequence, affine in T through the two measured points, at the
   # curriculum's mean T: min + span * (ramp/4 + (1 - hold - ramp)/2) (T = min while holding,
   # U[min, m] with m rising linearly while ramping, U[min, max] after).
-  awk -v rates="$rates" -v b="$(train_key batch_size)" -v lo="$(train_key min_len)" -v hi="$(train_key max_len)" \
+  local teacher_batch
+  teacher_batch=$(train_key batch_size)
+  awk -v rates="$rates" -v b="$teacher_batch" -v sb="${REPRO_STUDENT_BATCH:-$teacher_batch}" \
+    -v lo="$(train_key min_len)" -v hi="$(train_key max_len)" \
     -v ts="${REPRO_TEACHER_S:-300}" -v ss="${REPRO_STUDENT_S:-300}" \
     -v hold="${REPRO_TEACHER_HOLD:-0.3}" -v ramp="${REPRO_TEACHER_RAMP:-0.4}" 'BEGIN {
       if (split(rates, r, " ") != 3 || r[1] <= 0 || r[2] <= 0 || r[3] <= 0) {
@@ -243,11 +276,16 @@ calibrate() {  # write ROOT/steps.env from measured (or given) rates
       slope = mean_full > lo ? (full - short) / (mean_full - lo) : 0
       if (slope < 0) { slope = 0; short = full }  # short no faster (launch-bound): as without the curriculum
       mean_curriculum = lo + (hi - lo) * (ramp / 4 + (1 - hold - ramp) / 2)
-      teacher = int(ts / (b * (short + slope * (mean_curriculum - lo))))
-      printf "TEACHER_STEPS=%d\nSTUDENT_STEPS=%d\n", teacher, r[3] * ss / b
+      teacher = int(ts / (b * (short + slope * (mean_curriculum - lo)))); students = int(r[3] * ss / sb)
+      # 0 steps would mean "train.epochs" to the trainer: a run of another length than asked for
+      if (teacher < 1 || students < 1) {
+        printf "repro: calibrate: %d teacher and %d student steps (at %s seq/s): give them more time (REPRO_TEACHER_S = %s, REPRO_STUDENT_S = %s)\n", teacher, students, rates, ts, ss > "/dev/stderr"
+        exit 1
+      }
+      printf "TEACHER_STEPS=%d\nSTUDENT_STEPS=%d\nSTUDENT_BATCH=%d\n", teacher, students, sb
       # a ramp of 0 steps would switch the curriculum off: at least 1
       printf "TEACHER_HOLD_STEPS=%d\nTEACHER_RAMP_STEPS=%d\n", teacher * hold, (teacher * ramp < 1 ? 1 : teacher * ramp)
-      printf "# rates (seq/s at batch %d): teacher %.1f over T in [%d, %d], %.1f at T = %d; slowest student %.1f\n", b, r[1], lo, hi, r[2], lo, r[3]
+      printf "# rates (seq/s): teacher (batch %d) %.1f over T in [%d, %d], %.1f at T = %d; slowest student (batch %d) %.1f\n", b, r[1], lo, hi, r[2], lo, sb, r[3]
       printf "# teacher mean T over the curriculum %.1f (%.1f without it)\n", mean_curriculum, mean_full
       printf "REPRO_CALIBRATED_RATES=\"%s %s %s\"\n", r[1], r[2], r[3] }' >"$root/steps.env.tmp" ||
     { rm -f "$root/steps.env.tmp"; return 1; }
@@ -260,6 +298,15 @@ data_keys=("data.train=$root/data/train.h5" "data.test=$root/data/test.h5")
 # the test split's scenes: sequences 4x the student's longest, 200 alternative queries each
 test_scenes=(data.episodes=100 data.episode_length=800 data.alt_per_episode=200)
 teacher_keys=("distill.teacher_checkpoint=$root/teacher" "distill.cache=$root/cache")  # Chimera's targets
+student_batch=()  # the students' train.batch_size: REPRO_STUDENT_BATCH, else what calibrate recorded
+calibrated_batch=$([ -f "$root/steps.env" ] && sed -n 's/^STUDENT_BATCH=//p' "$root/steps.env")
+if [ -n "${REPRO_STUDENT_BATCH:-}" ] && [ -n "$calibrated_batch" ] && [ "$REPRO_STUDENT_BATCH" != "$calibrated_batch" ]; then
+  echo "repro: REPRO_STUDENT_BATCH=$REPRO_STUDENT_BATCH, but $root/steps.env timed the students at batch" \
+    "$calibrated_batch (remove it to calibrate again)" >&2
+  exit 2
+fi
+student_batch_size=${REPRO_STUDENT_BATCH:-$calibrated_batch}
+[ -n "$student_batch_size" ] && student_batch=("train.batch_size=$student_batch_size")
 while [ $# -gt 0 ]; do
   case "$1" in
     pack)  # each run's directory (latest checkpoint, config, logs) as one tar of < 16 MB

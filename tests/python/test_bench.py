@@ -149,6 +149,14 @@ def test_student_train():
     assert r["segments"] == 4 and r["steps"] == 12 and r["queries_per_segment"] == 2
 
 
+def names_cut_to(summary_name, names, longest=80):
+    """The names a summary entry stands for when it was cut: longer than `longest`, same first 77."""
+    if not summary_name.endswith("...") or len(summary_name) != longest:
+        return []
+    prefix = summary_name[:-3]
+    return [n for n in names if len(n) > longest and n.startswith(prefix)]
+
+
 @pytest.mark.parametrize("case, extra, trace_name", [
     ("teacher-train", ["--lengths", "4", "--queries", "2"], "teacher-train-b2-T4"),
     ("student-train", ["--lengths", "3", "--queries", "2"], "student-train-b2-T3"),
@@ -165,7 +173,7 @@ def test_profile_writes_a_chrome_trace_and_a_summary_that_agrees_with_it(tmp_pat
     ops = [e["name"] for e in trace["traceEvents"] if e.get("cat") == "cpu_op"]
     for ms, calls, name in top[:3]:
         assert float(ms) > 0 and float(ms) <= r["profile_wall_ms"]
-        assert ops.count(name) == int(calls), name
+        assert ops.count(name) + len(names_cut_to(name, ops)) == int(calls), name
     assert "profile_gpu_busy_fraction" not in r  # CPU: no kernels to measure
 
 

@@ -1,7 +1,7 @@
 """scripts/repro.sh (issue 13's pipeline) end to end at the tiny size on the CPU: simulate ->
 calibrate -> teacher beside the History Transformer (length curriculum from calibrate's step
 counts) -> teacher-check (against the prior, margin switched off here) -> cache -> Chimera at
-two lambdas and Kinaema side by side -> eval, then pack / unpack into a fresh root that resumes
+two lambdas and Kinaema, and both at a second seed, side by side -> eval, then pack / unpack into a fresh root that resumes
 instead of retraining. Numbers are not judged here (tiny, seconds of training): the wiring is."""
 import json
 import os
@@ -23,7 +23,8 @@ OVERRIDES = ("data.episodes=6 data.episode_length=48 data.alt_per_episode=12 tra
 def repro(root, *stages, **env_extra):
     env = dict(os.environ, CHIMERA=str(CHIMERA_BIN), REPRO_CONFIG=str(SOURCE_DIR / "configs" / "tiny.yaml"),
                REPRO_ROOT=str(root), REPRO_OVERRIDES=OVERRIDES, REPRO_CALIBRATE_STEPS="6",
-               REPRO_CALIBRATE_STUDENTS="2", REPRO_TEACHER_S="3", REPRO_STUDENT_S="2", **env_extra)
+               REPRO_CALIBRATE_STUDENTS="2", REPRO_TEACHER_S="3", REPRO_STUDENT_S="2")
+    env.update(env_extra)
     return subprocess.run(["bash", SCRIPT, *stages], env=env, capture_output=True, text=True, timeout=900)
 
 
@@ -34,8 +35,10 @@ def steps_env(root):
 def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
     # A tiny teacher trained for seconds is at the prior: a margin of -100 points lets any pass.
-    r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache", "chimera+chimera@0.01+kinaema",
-              "eval", "eval-train-motion", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100")
+    r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache",
+              "chimera+chimera@0.01+kinaema+chimera.s3+kinaema.s3",
+              "eval", "eval-train-motion", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100",
+              REPRO_STUDENT_BATCH="2", REPRO_STUDENT_S="8")  # a few steps even at 1 seq/s (a loaded CI machine)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     # The check evaluated the teacher on held-out val scenes at the student's longest T.
     check = json.loads((root / "teacher-check" / "results.json").read_text())
@@ -58,30 +61,46 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     # Three timed rates, recorded so that another root can reuse them.
     rates = re.search(r'^REPRO_CALIBRATED_RATES="([\d.e+ ]+)"$', (root / "steps.env").read_text(), re.M)
     assert rates and len(rates.group(1).split()) == 3, (root / "steps.env").read_text()
+    # The students train at their own batch (the teacher at the overrides' 4), as calibrate timed them.
+    assert steps["STUDENT_BATCH"] == 2 and teacher_config["batch_size"] == 4
+    for run in ("chimera", "chimera-lambda-0.01", "kinaema", "chimera-seed-3", "kinaema-seed-3"):
+        assert yaml.safe_load((root / run / "config.yaml").read_text())["train"]["batch_size"] == 2, run
+    assert "slowest student (batch 2)" in (root / "steps.env").read_text()
     kinaema_config = yaml.safe_load((root / "kinaema" / "config.yaml").read_text())
     assert kinaema_config["distill"]["weight"] == 0 and kinaema_config["train"]["steps"] == steps["STUDENT_STEPS"]
     swept = yaml.safe_load((root / "chimera-lambda-0.01" / "config.yaml").read_text())
     assert swept["distill"]["weight"] == 0.01 and swept["train"]["steps"] == steps["STUDENT_STEPS"]
     assert yaml.safe_load((root / "chimera" / "config.yaml").read_text())["distill"]["weight"] == 0.001
+    # A second seed: the same student in a folder of its own, only train.seed changed.
+    for run, weight in (("chimera", 0.001), ("kinaema", 0)):
+        plain = yaml.safe_load((root / run / "config.yaml").read_text())
+        seeded = yaml.safe_load((root / f"{run}-seed-3" / "config.yaml").read_text())
+        assert seeded["train"]["seed"] == 3 and plain["train"]["seed"] != 3, (plain["train"], seeded["train"])
+        assert seeded["distill"]["weight"] == weight and seeded["train"]["steps"] == steps["STUDENT_STEPS"]
+        assert {**seeded["train"], "seed": plain["train"]["seed"]} == plain["train"]
 
     results = json.loads((root / "eval" / "results.json").read_text())
     models = results["models"]
-    # Both Chimera runs are evaluated, told apart by their folder.
+    # Every Chimera and Kinaema run is evaluated, told apart by its folder.
     assert [m["name"] for m in models] == ["LBHT (teacher)", "History Transformer", "Chimera (ours) [chimera]",
-                                           "Chimera (ours) [chimera-lambda-0.01]", "Kinaema"], models
+                                           "Chimera (ours) [chimera-seed-3]", "Chimera (ours) [chimera-lambda-0.01]",
+                                           "Kinaema [kinaema]", "Kinaema [kinaema-seed-3]"], models
     for model in models:
         assert [row["seq_len"] for row in model["table"]] == [16, 48], model["table"]
     assert (root / "eval" / "report.md").read_text().count("|") > 10
     # Beside the report: every model against the prior, each Chimera run against Kinaema and the
     # teacher (markdown tables, one row per length and threshold).
     prior = (root / "eval" / "prior_baseline.md").read_text()
-    for name in ("LBHT (teacher)", "History Transformer", "[chimera-lambda-0.01]", "Kinaema"):
+    for name in ("LBHT (teacher)", "History Transformer", "[chimera-lambda-0.01]", "[kinaema-seed-3]"):
         assert name in prior, prior
+    # Each Chimera run against the Kinaema run of its own seed (the plain one when it has none).
+    pairs = [("chimera", "kinaema"), ("chimera-lambda-0.01", "kinaema"), ("chimera-seed-3", "kinaema-seed-3")]
     for out in ("eval", "eval-train-motion"):
-        for run in ("chimera", "chimera-lambda-0.01"):
-            for other in ("kinaema", "teacher"):
+        for run, kinaema in pairs:
+            for other, other_name in ((kinaema, f"[{kinaema}]"), ("teacher", "LBHT (teacher)")):
                 compared = (root / out / f"compare-{run}-vs-{other}.md").read_text()
-                assert f"[{run}]" in compared and compared.count("\n|") >= 6, compared
+                assert f"[{run}]" in compared and other_name in compared and compared.count("\n|") >= 6, compared
+        assert not (root / out / "compare-chimera-seed-3-vs-kinaema.md").exists()
     # The training-motion eval: held-out val scenes of the test's size (the overrides' 6 x 48 here).
     train_motion = json.loads((root / "eval-train-motion" / "results.json").read_text())
     assert [m["name"] for m in train_motion["models"]] == [m["name"] for m in models]
@@ -118,6 +137,14 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert "LBHT (teacher) at T = 32:" in check_log and "not more than 100 points above" in check_log, check_log
 
 
+def test_a_seed_stage_needs_a_student_and_a_number(tmp_path):
+    for stage in ("kinaema.sx", "teacher.s2", "chimera.s"):
+        r = repro(tmp_path / "root", stage)
+        assert r.returncode == 2, (stage, r.stdout, r.stderr)
+        assert f"repro: stage {stage}: STUDENT.sN needs a student stage" in r.stderr, r.stderr
+    assert not (tmp_path / "root" / "kinaema-seed-x").exists()
+
+
 def test_calibrate_counts_teacher_steps_at_the_curriculum_mean_length(tmp_path):
     """By hand, tiny sizes (batch 4, teacher T in [8, 32]), 3 s for the teacher, 2 s per student:
     100 seq/s over the whole range (mean T 20) and 200 at T = 8 make 1/200 s + (20 - 8) x slope
@@ -127,12 +154,25 @@ def test_calibrate_counts_teacher_steps_at_the_curriculum_mean_length(tmp_path):
     root = tmp_path / "given"
     r = repro(root, "calibrate", REPRO_CALIBRATED_RATES="100 200 50")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
-    assert steps_env(root) == {"TEACHER_STEPS": "100", "STUDENT_STEPS": "25", "TEACHER_HOLD_STEPS": "30",
-                               "TEACHER_RAMP_STEPS": "40"}
+    assert steps_env(root) == {"TEACHER_STEPS": "100", "STUDENT_STEPS": "25", "STUDENT_BATCH": "4",
+                               "TEACHER_HOLD_STEPS": "30", "TEACHER_RAMP_STEPS": "40"}
     assert "mean T over the curriculum 14.0 (20.0 without it)" in (root / "steps.env").read_text()
     # Short sequences no faster (launch-bound): no gain is counted, 3 / (4 x 0.01) = 75.
     r = repro(tmp_path / "flat", "calibrate", REPRO_CALIBRATED_RATES="100 90 50")
     assert r.returncode == 0 and steps_env(tmp_path / "flat")["TEACHER_STEPS"] == "75", r.stdout + r.stderr
+    # Students at batch 8: 50 seq/s x 2 s / 8 = 12 steps (the teacher's count is unchanged); a
+    # later chunk given another student batch is refused before it trains.
+    r = repro(tmp_path / "b8", "calibrate", REPRO_CALIBRATED_RATES="100 200 50", REPRO_STUDENT_BATCH="8")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert {k: steps_env(tmp_path / "b8")[k] for k in ("TEACHER_STEPS", "STUDENT_STEPS", "STUDENT_BATCH")} == {
+        "TEACHER_STEPS": "100", "STUDENT_STEPS": "12", "STUDENT_BATCH": "8"}
+    r = repro(tmp_path / "b8", "kinaema", REPRO_STUDENT_BATCH="16")
+    assert r.returncode == 2 and "REPRO_STUDENT_BATCH=16, but" in r.stderr and "at batch 8" in r.stderr, r.stderr
+    assert not (tmp_path / "b8" / "kinaema").exists()
+    # Too little time for one step is refused (0 would mean train.epochs to the trainer).
+    r = repro(tmp_path / "short", "calibrate", REPRO_CALIBRATED_RATES="100 200 1", REPRO_STUDENT_BATCH="8")
+    assert r.returncode != 0 and "100 teacher and 0 student steps" in r.stderr, r.stdout + r.stderr
+    assert not (tmp_path / "short" / "steps.env").exists()
     r = repro(tmp_path / "bad", "calibrate", REPRO_CALIBRATED_RATES="100 0")
     assert r.returncode != 0 and "need three rates > 0" in r.stderr, r.stdout + r.stderr
     assert not (tmp_path / "bad" / "steps.env").exists()

@@ -42,6 +42,14 @@ double union_ns(std::vector<std::pair<uint64_t, uint64_t>> spans) {
   return total;
 }
 
+// The summary's name for an op or kernel: long ones (templated CUDA kernels run to hundreds of
+// characters) keep their first 77 and end in "...", and ops that share that form are one entry.
+constexpr size_t kSummaryNameMax = 80;
+std::string summary_name(const std::string& name) {
+  if (name.size() <= kSummaryNameMax) return name;
+  return name.substr(0, kSummaryNameMax - 3) + "...";
+}
+
 }  // namespace
 
 void profile_step(const std::string& dir, const std::string& name, const c10::Device& device,
@@ -66,7 +74,7 @@ void profile_step(const std::string& dir, const std::string& name, const c10::De
   std::vector<std::pair<uint64_t, uint64_t>> spans;
   for (const auto& e : result->events()) {
     if (e.deviceType() != wanted) continue;
-    auto& t = by_name[e.name()];
+    auto& t = by_name[summary_name(e.name())];
     t.ns += static_cast<double>(e.durationNs());
     ++t.calls;
     if (cuda) spans.emplace_back(e.startNs(), e.endNs());
@@ -77,7 +85,7 @@ void profile_step(const std::string& dir, const std::string& name, const c10::De
   for (size_t i = 0; i < top.size() && i < 12; ++i) {
     if (i) summary << "; ";
     summary.precision(3);
-    summary << std::fixed << top[i].second.ns * 1e-6 << " " << top[i].second.calls << " " << top[i].first.substr(0, 80);
+    summary << std::fixed << top[i].second.ns * 1e-6 << " " << top[i].second.calls << " " << top[i].first;
   }
   const std::string trace = (std::filesystem::path(dir) / (name + ".json")).string();
   result->save(trace);

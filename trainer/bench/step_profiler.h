@@ -8,7 +8,8 @@
 //   profile_gpu_busy_fraction  the GPU waits on the host (launch-bound) or on data
 //   profile_kernels        CUDA kernels launched
 //   profile_top            the 12 kernels (CPU: ops, inclusive time) with the most time:
-//                          "ms calls name; ..." (names cut to 80 characters)
+//                          "ms calls name; ..." (a name over 80 characters keeps its
+//                          first 77 and ends in "...": one entry for all that share them)
 #include <functional>
 #include <string>
 
