@@ -201,11 +201,25 @@ analysis() {  # FILE SCRIPT ARGS...: python3 SCRIPT's output in FILE, or fail na
 
 student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME, or at
   # another seed (a STUDENT.sN stage's seed_suffix and seed_key) in ROOT/NAME-seed-N
-  local name=$1${seed_suffix:-}
+  local name=$1${seed_suffix:-} batch_key
   shift
-  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" "${student_batch[@]}" \
+  batch_key=$(student_batch_key) || return
+  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" ${batch_key:+"$batch_key"} \
     checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@" \
     ${seed_key:+"$seed_key"}
+}
+
+student_batch_key() {  # the students' train.batch_size key: REPRO_STUDENT_BATCH, else what calibrate
+  # recorded in steps.env (read now: an unpack may just have brought it), else none (the config's)
+  local recorded="" batch
+  [ -f "$root/steps.env" ] && recorded=$(sed -n 's/^STUDENT_BATCH=//p' "$root/steps.env")
+  if [ -n "${REPRO_STUDENT_BATCH:-}" ] && [ -n "$recorded" ] && [ "$REPRO_STUDENT_BATCH" != "$recorded" ]; then
+    echo "repro: REPRO_STUDENT_BATCH=$REPRO_STUDENT_BATCH, but $root/steps.env timed the students at batch" \
+      "$recorded (remove it to calibrate again)" >&2
+    return 2
+  fi
+  batch=${REPRO_STUDENT_BATCH:-$recorded}
+  [ -z "$batch" ] || echo "train.batch_size=$batch"
 }
 
 run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, the Kinaema runs
@@ -226,8 +240,9 @@ train_key() { config_key train "$1"; }  # KEY: train.KEY of the resolved config
 
 measure_rates() {  # prints "TEACHER_FULL TEACHER_SHORT STUDENT" in seq/s, or fails naming the log
   local scratch="$root/calibrate" n_teacher=${REPRO_CALIBRATE_STEPS:-60} students=${REPRO_CALIBRATE_STUDENTS:-1}
-  local n_student=$((n_teacher / 2)) min_len k pids=()
+  local n_student=$((n_teacher / 2)) min_len k pids=() batch_key
   min_len=$(train_key min_len)
+  batch_key=$(student_batch_key) || return
   # The teacher runs alone later: timed alone, over its whole T range and at T = min_len only.
   for k in full short; do
     local lengths=()
@@ -238,7 +253,7 @@ measure_rates() {  # prints "TEACHER_FULL TEACHER_SHORT STUDENT" in seq/s, or fa
       { echo "repro: calibrate: teacher failed (see $root/logs/calibrate-teacher-$k.log)" >&2; return 1; }
   done
   for ((k = 1; k <= students; k++)); do
-    "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" distill.weight=0 "${student_batch[@]}" \
+    "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" distill.weight=0 ${batch_key:+"$batch_key"} \
       "distill.out=$scratch/student-$k" "train.steps=$n_student" train.log_every=$((n_student / 3)) \
       >"$root/logs/calibrate-student-$k.log" 2>&1 &
     pids+=($!)
@@ -298,15 +313,6 @@ data_keys=("data.train=$root/data/train.h5" "data.test=$root/data/test.h5")
 # the test split's scenes: sequences 4x the student's longest, 200 alternative queries each
 test_scenes=(data.episodes=100 data.episode_length=800 data.alt_per_episode=200)
 teacher_keys=("distill.teacher_checkpoint=$root/teacher" "distill.cache=$root/cache")  # Chimera's targets
-student_batch=()  # the students' train.batch_size: REPRO_STUDENT_BATCH, else what calibrate recorded
-calibrated_batch=$([ -f "$root/steps.env" ] && sed -n 's/^STUDENT_BATCH=//p' "$root/steps.env")
-if [ -n "${REPRO_STUDENT_BATCH:-}" ] && [ -n "$calibrated_batch" ] && [ "$REPRO_STUDENT_BATCH" != "$calibrated_batch" ]; then
-  echo "repro: REPRO_STUDENT_BATCH=$REPRO_STUDENT_BATCH, but $root/steps.env timed the students at batch" \
-    "$calibrated_batch (remove it to calibrate again)" >&2
-  exit 2
-fi
-student_batch_size=${REPRO_STUDENT_BATCH:-$calibrated_batch}
-[ -n "$student_batch_size" ] && student_batch=("train.batch_size=$student_batch_size")
 while [ $# -gt 0 ]; do
   case "$1" in
     pack)  # each run's directory (latest checkpoint, config, logs) as one tar of < 16 MB

@@ -122,10 +122,14 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
         with tarfile.open(tmp_path / "packed" / f"repro-{out}-predictions.tar") as predictions:
             assert predictions.getnames() == [f"{out}/predictions.h5"]
     fresh = tmp_path / "fresh"
-    r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher")
+    r = repro(fresh, "unpack", tmp_path / "packed", "data", "teacher", "kinaema")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     log = (fresh / "logs" / "teacher.log").read_text()
     assert f"resumed from {fresh}/teacher/checkpoints/step-{steps['TEACHER_STEPS']:06d}" in log, log[-2000:]
+    # The student batch comes with the unpacked steps.env (no REPRO_STUDENT_BATCH given here).
+    assert "train.batch_size=2" in r.stdout.split("repro: kinaema:")[1].splitlines()[0], r.stdout
+    log = (fresh / "logs" / "kinaema.log").read_text()
+    assert f"resumed from {fresh}/kinaema/checkpoints/step-{steps['STUDENT_STEPS']:06d}" in log, log[-2000:]
 
     # No model leads the prior by 100 points: the check fails, names what failed, and the
     # stages after it do not run.
