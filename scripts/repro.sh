@@ -162,25 +162,25 @@ teacher_check() {  # fails unless the teacher beats the prior on held-out scenes
 analyse_eval() {  # DIR: beside an eval's report, from its predictions.h5 (read where it was written: it
   # can be too large to move): every model against the observation-blind prior, and each Chimera
   # run against the Kinaema run of its seed and against the teacher (paired bootstrap over the episodes)
-  local dir=$1 chimeras=() kinaemas=() run kinaema seed
+  local dir=$1 chimeras=() kinaemas=() run name kinaema seed
   analysis "$dir/prior_baseline.md" scripts/prior_baseline.py "$dir/predictions.h5" --markdown || return
   for run in $(run_dirs); do
     [[ $run == chimera* ]] && chimeras+=("$run")
     [[ $run == kinaema* ]] && kinaemas+=("$run")
   done
   for run in "${chimeras[@]}"; do
+    name=$(report_name "$run" Chimera ${#chimeras[@]})
     seed=""
     [[ $run == *-seed-* ]] && seed="-seed-${run##*-seed-}"
     kinaema=kinaema$seed  # the baseline of the same seed, else the plain one
     [ -d "$root/$kinaema" ] || kinaema=kinaema
     if [ -d "$root/$kinaema" ]; then
-      analysis "$dir/compare-$run-vs-$kinaema.md" scripts/compare_models.py "$dir/predictions.h5" \
-        "$(report_name "$run" Chimera ${#chimeras[@]})" "$(report_name "$kinaema" Kinaema ${#kinaemas[@]})" \
-        --markdown || return
+      analysis "$dir/compare-$run-vs-$kinaema.md" scripts/compare_models.py "$dir/predictions.h5" "$name" \
+        "$(report_name "$kinaema" Kinaema ${#kinaemas[@]})" --markdown || return
     fi
     [ -d "$root/teacher" ] || continue
-    analysis "$dir/compare-$run-vs-teacher.md" scripts/compare_models.py "$dir/predictions.h5" \
-      "$(report_name "$run" Chimera ${#chimeras[@]})" LBHT --markdown || return
+    analysis "$dir/compare-$run-vs-teacher.md" scripts/compare_models.py "$dir/predictions.h5" "$name" LBHT \
+      --markdown || return
   done
 }
 

@@ -173,6 +173,7 @@ def test_profile_writes_a_chrome_trace_and_a_summary_that_agrees_with_it(tmp_pat
     ops = [e["name"] for e in trace["traceEvents"] if e.get("cat") == "cpu_op"]
     for ms, calls, name in top[:3]:
         assert float(ms) > 0 and float(ms) <= r["profile_wall_ms"]
+    for ms, calls, name in top:  # every entry, cut names included (not only when one ranks in the top 3)
         assert ops.count(name) + len(names_cut_to(name, ops)) == int(calls), name
     assert "profile_gpu_busy_fraction" not in r  # CPU: no kernels to measure
 
