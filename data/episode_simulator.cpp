@@ -65,6 +65,7 @@ Episode simulate_episode(int64_t scene_seed, const EpisodeOptions& o) {
     }
   }
   auto odom = models::odometry_from_poses(poses).contiguous();
+  apply_odometry_error(odom, o.odometry_error, mix_seed(static_cast<uint64_t>(scene_seed), 0x0D0E));
   if (o.odometry_noise > 0) {
     Rng noise(mix_seed(static_cast<uint64_t>(scene_seed), 0x0D0));
     auto acc = odom.accessor<double, 2>();

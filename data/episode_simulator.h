@@ -1,6 +1,6 @@
 #pragma once
 // Simulates one episode from a scene seed: scene, exploring agent, rendering,
-// odometry (optionally noisy) and alternative query views.
+// odometry (optionally with the errors of an odometry estimate) and alternative query views.
 //
 // Alternative views: an anchor step t is drawn uniformly; the view is placed
 // uniformly in the disc of radius alt_radius_m around the agent's position at t,
@@ -14,6 +14,7 @@
 #include "data/camera.h"
 #include "data/episode.h"
 #include "data/exploring_agent.h"
+#include "data/odometry_error.h"
 
 namespace chimera::data {
 
@@ -22,6 +23,7 @@ struct EpisodeOptions {
   int64_t alt_count = 200;
   double alt_radius_m = 1.0;
   double odometry_noise = 0.0;  // std of N(0, σ²) added to odometry x, z (m) and yaw (rad), t ≥ 1
+  OdometryErrorOptions odometry_error;  // drift that grows with distance and turn, before the white noise
   MotionOptions motion;
   Camera camera;
 };

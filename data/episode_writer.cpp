@@ -177,6 +177,11 @@ nlohmann::json EpisodeWriter::finish(nlohmann::json manifest) {
                           {"cy", header_.camera.center()}};
     manifest["alt_radius_m"] = header_.alt_radius_m;
     manifest["odometry_noise"] = header_.odometry_noise;
+    const auto& e = header_.odometry_error;
+    manifest["odometry_error"] = {{"scale_std", e.scale_std},     {"turn_scale_std", e.turn_scale_std},
+                                  {"yaw_drift_std", e.yaw_drift_std}, {"rot_per_rad", e.rot_per_rad},
+                                  {"rot_per_m", e.rot_per_m},     {"trans_per_m", e.trans_per_m},
+                                  {"trans_per_rad", e.trans_per_rad}};
     manifest["sha256"] = sha;
     manifest["data_sha256"] = data_sha;
     write_attr_string(file_.get(), "manifest", manifest.dump(), temp_path());

@@ -18,6 +18,7 @@
 
 #include "data/camera.h"
 #include "data/episode.h"
+#include "data/odometry_error.h"
 #include "data/hdf5_util.h"
 #include "data/sha256.h"
 
@@ -30,6 +31,7 @@ struct EpisodeFileHeader {
   int64_t alt_per_episode = 0;  // A
   double forward_m = 0.10, turn_deg = 5.0;
   double alt_radius_m = 1.0, odometry_noise = 0.0;
+  OdometryErrorOptions odometry_error;
   Camera camera;
   int64_t compression = 0;  // gzip level of the image datasets
   std::string simulator;    // default: schema::kSimulator

@@ -29,6 +29,7 @@ SimulateResult simulate_split(const SimulateOptions& o, const std::function<void
   header.turn_deg = o.episode.motion.turn_deg;
   header.alt_radius_m = o.episode.alt_radius_m;
   header.odometry_noise = o.episode.odometry_noise;
+  header.odometry_error = o.episode.odometry_error;
   header.camera = o.episode.camera;
   header.compression = o.compression;
   EpisodeWriter writer(o.out, header);

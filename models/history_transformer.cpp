@@ -23,22 +23,38 @@ HistoryTransformerImpl::HistoryTransformerImpl(const HistoryTransformerOptions& 
   norm_ = register_module("norm", make_layer_norm(o.dim));
 }
 
+torch::Tensor HistoryTransformerImpl::timestep_index(int64_t batch, int64_t frames, const torch::Tensor& lengths,
+                                                     int64_t first_step, torch::Device device) const {
+  auto steps = torch::arange(first_step, first_step + frames, torch::TensorOptions().dtype(torch::kLong).device(device));
+  if (!options.timestep_age) return steps.unsqueeze(0);
+  // The newest frame of sample b is at first_step + len_b - 1: its age is 0.
+  auto newest = lengths.defined() ? lengths.to(device, torch::kLong) + (first_step - 1)
+                                  : torch::full({batch}, first_step + frames - 1, steps.options());
+  return (newest.unsqueeze(1) - steps.unsqueeze(0)).clamp_min(0);  // padded frames (negative age) -> 0
+}
+
 HistoryTransformerOutput HistoryTransformerImpl::forward(const torch::Tensor& obs, const torch::Tensor& lengths,
-                                                         int64_t first_step) {
+                                                         int64_t first_step, const torch::Tensor& step_offsets) {
   TORCH_CHECK(obs.dim() == 3 && obs.size(2) == options.obs_dim, "HistoryTransformer: obs must be (B, T, ",
               options.obs_dim, "), got ", obs.sizes());
   const int64_t b = obs.size(0), t = obs.size(1), e = options.dim;
   TORCH_CHECK(t > 0, "HistoryTransformer: empty sequence");
   const auto dev = obs.device();
-  auto steps = torch::arange(first_step, first_step + t, torch::TensorOptions().dtype(torch::kLong).device(dev));
-  auto x = input_proj_(obs) + sinusoidal_embedding(steps, e, options.timestep_base).to(obs.dtype());  // (B, T, E)
+  if (lengths.defined())
+    TORCH_CHECK(lengths.dim() == 1 && lengths.size(0) == b, "HistoryTransformer: lengths must be (B=", b, "), got ",
+                lengths.sizes());
+  auto index = timestep_index(b, t, lengths, first_step, dev);  // (B or 1, T)
+  if (step_offsets.defined()) {
+    TORCH_CHECK(step_offsets.dim() == 1 && step_offsets.size(0) == b, "HistoryTransformer: step_offsets must be (B=",
+                b, "), got ", step_offsets.sizes());
+    index = index + step_offsets.to(dev, torch::kLong).unsqueeze(1);
+  }
+  auto x = input_proj_(obs) + sinusoidal_embedding(index, e, options.timestep_base).to(obs.dtype());  // (B, T, E)
 
   torch::Tensor frame_valid;  // (B, T)
   if (lengths.defined()) {
-    TORCH_CHECK(lengths.dim() == 1 && lengths.size(0) == b, "HistoryTransformer: lengths must be (B=", b, "), got ",
-                lengths.sizes());
     auto len = lengths.to(dev, torch::kLong);
-    frame_valid = steps.sub(first_step).unsqueeze(0) < len.unsqueeze(1);
+    frame_valid = torch::arange(t, len.options()).unsqueeze(0) < len.unsqueeze(1);
   } else {
     frame_valid = torch::ones({b, t}, torch::TensorOptions().dtype(torch::kBool).device(dev));
   }
@@ -77,8 +93,9 @@ torch::Tensor HistoryTransformerImpl::bottleneck(const torch::Tensor& obs, const
   return forward(obs, lengths).bottleneck;
 }
 
-MemoryTokens HistoryTransformerImpl::memory(const torch::Tensor& obs, const torch::Tensor& lengths) {
-  auto out = forward(obs, lengths);
+MemoryTokens HistoryTransformerImpl::memory(const torch::Tensor& obs, const torch::Tensor& lengths,
+                                            const torch::Tensor& step_offsets) {
+  auto out = forward(obs, lengths, 1, step_offsets);
   if (options.bottleneck) return MemoryTokens{out.bottleneck, {}};
   return MemoryTokens{out.frames, out.frame_valid};
 }

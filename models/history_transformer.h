@@ -1,6 +1,12 @@
 #pragma once
 // The teacher's sequence model: LBHT (bottleneck = true) or the plain History Transformer.
-//   x_t = input_proj(õ_t) + sinusoidal(t)                  t = 1..T (frame index in the episode)
+//   x_t = input_proj(õ_t) + sinusoidal(i_t + offset_b)
+//   timestep index i_t (frame t = 1..T of sample b, prefix length len_b):
+//     absolute: i_t = t            (the frame's index in the episode)
+//     age:      i_t = len_b − t    (steps before the newest frame: the newest is always 0, so a
+//                                   longer history than in training only adds older indices)
+//   offset_b: 0, or per sample in training (random offsets, so indices past the longest training
+//   length are seen before a longer test sequence needs them)
 //   LBHT: the S learned bottleneck tokens are appended after the T frames
 //   layers pre-LN blocks, final norm
 // Attention:
@@ -31,6 +37,7 @@ struct HistoryTransformerOptions {
   int64_t tokens = 20;     // bottleneck tokens S (LBHT only)
   bool causal = false;
   double timestep_base = 10000.0;
+  bool timestep_age = false;  // index frames by age (len_b − t) instead of t; see above
 };
 
 struct HistoryTransformerOutput {
@@ -45,12 +52,18 @@ class HistoryTransformerImpl : public torch::nn::Module {
 
   // obs (B, T, obs_dim), lengths (B) integer in [1, T] (undefined = all T).
   // first_step: episode index of obs[:, 0] (1 = the episode's first frame).
+  // step_offsets (B) integer >= 0 added to every index of sample b (undefined = none).
   HistoryTransformerOutput forward(const torch::Tensor& obs, const torch::Tensor& lengths = {},
-                                   int64_t first_step = 1);
+                                   int64_t first_step = 1, const torch::Tensor& step_offsets = {});
   // LBHT only: B̃ (B, S, E) of each sample's prefix obs[b, :lengths[b]].
   torch::Tensor bottleneck(const torch::Tensor& obs, const torch::Tensor& lengths = {});
   // What the pose decoder / MIM head attend to: LBHT -> {B̃, undefined}; HT -> {frames, frame_valid}.
-  MemoryTokens memory(const torch::Tensor& obs, const torch::Tensor& lengths = {});
+  MemoryTokens memory(const torch::Tensor& obs, const torch::Tensor& lengths = {},
+                      const torch::Tensor& step_offsets = {});
+  // The timestep index of every frame before offsets, as above: (B, T) long (or (1, T) when
+  // absolute). lengths undefined = all T.
+  torch::Tensor timestep_index(int64_t batch, int64_t frames, const torch::Tensor& lengths, int64_t first_step,
+                               torch::Device device) const;
 
   HistoryTransformerOptions options;
   Linear input_proj_{nullptr};  // obs_dim -> E

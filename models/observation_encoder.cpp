@@ -1,5 +1,7 @@
 #include "models/observation_encoder.h"
 
+#include <cmath>
+
 #include "models/init.h"
 
 namespace chimera::models {
@@ -7,6 +9,8 @@ namespace chimera::models {
 ObservationEncoderImpl::ObservationEncoderImpl(const ObservationEncoderOptions& o) : options(o) {
   TORCH_CHECK(o.patch_proj_dim > 0 && o.odom_in > 0 && o.odom_dim > 0,
               "ObservationEncoder: patch_proj_dim, odom_in, odom_dim must be > 0");
+  TORCH_CHECK(o.odom_scale_m <= 0 || (o.odom_in == 7 && o.odom_scale_deg > 0 && o.odom_scale_deg < 180),
+              "ObservationEncoder: normalised odometry needs odom_in = 7 and odom_scale_deg in (0, 180)");
   vit_ = register_module("vit", ViT(o.vit));
   patch_proj_ = register_module("patch_proj", make_linear(o.vit.embed_dim, o.patch_proj_dim));
   odom_mlp_ = register_module("odom_mlp", Mlp(MlpOptions{o.odom_in, o.odom_dim, o.odom_dim}));
@@ -18,8 +22,17 @@ torch::Tensor ObservationEncoderImpl::forward(const torch::Tensor& images, const
               odometry.sizes());
   auto patches = patch_proj_(vit_(images));  // (N, P, patch_proj_dim)
   auto x = patches.flatten(1);               // (N, P * patch_proj_dim)
-  auto u = odom_mlp_(odometry.to(x.dtype()));  // (N, odom_dim)
+  auto u = odom_mlp_(normalize_odometry(odometry).to(x.dtype()));  // (N, odom_dim)
   return torch::cat({x, u}, 1);
+}
+
+torch::Tensor ObservationEncoderImpl::normalize_odometry(const torch::Tensor& odometry) const {
+  if (options.odom_scale_m <= 0) return odometry;
+  const double half = 0.5 * options.odom_scale_deg * M_PI / 180.0;
+  auto u = odometry.to(torch::kFloat32);
+  return torch::cat({u.narrow(-1, 0, 3) / options.odom_scale_m, (1.0 - u.narrow(-1, 3, 1)) / (1.0 - std::cos(half)),
+                     u.narrow(-1, 4, 3) / std::sin(half)},
+                    -1);
 }
 
 torch::Tensor ObservationEncoderImpl::encode_sequence(const torch::Tensor& images, const torch::Tensor& odometry) {

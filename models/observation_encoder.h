@@ -6,6 +6,10 @@
 //   -> (N, out_dim())
 // Submodules: vit (ViT-S/14, DINOv2 names), patch_proj (Linear D -> patch_proj_dim),
 // odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim).
+// Odometry normalisation (odom_scale_m > 0): the MLP reads u_t in units of one training action,
+//   (t / s_m, (1 − q_w) / (1 − cos(s_θ/2)), q_xyz / sin(s_θ/2)),
+// so a 10 cm step and a 5° turn are unit inputs and the 25 cm / 10° test motion is 2.5 and ~2,
+// not values a few hundredths apart from the training ones.
 #include <torch/torch.h>
 
 #include "models/linear.h"
@@ -20,6 +24,8 @@ struct ObservationEncoderOptions {
   int64_t patch_proj_dim = 64;
   int64_t odom_in = 7;
   int64_t odom_dim = 64;
+  double odom_scale_m = 0.0;    // > 0: translation unit of the normalised odometry (0 = raw u_t)
+  double odom_scale_deg = 5.0;  // rotation unit (used when odom_scale_m > 0)
 
   int64_t out_dim() const { return vit.num_patches() * patch_proj_dim + odom_dim; }
 };
@@ -32,6 +38,8 @@ class ObservationEncoderImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& odometry);
   // images (B, T, 3, H, W), odometry (B, T, 7) -> (B, T, out_dim); one batched ViT call over B*T.
   torch::Tensor encode_sequence(const torch::Tensor& images, const torch::Tensor& odometry);
+  // odometry (..., 7) -> what odom_mlp reads (..., 7): normalised as above, or unchanged.
+  torch::Tensor normalize_odometry(const torch::Tensor& odometry) const;
 
   ObservationEncoderOptions options;
   ViT vit_{nullptr};

@@ -43,9 +43,11 @@ class TeacherModelImpl : public torch::nn::Module {
   torch::Tensor bottleneck(const torch::Tensor& obs, const torch::Tensor& lengths = {}) {
     return transformer_->bottleneck(obs, lengths);
   }
-  // obs (B, T, obs_dim), lengths (B) -> what the decoders attend to
-  MemoryTokens memory(const torch::Tensor& obs, const torch::Tensor& lengths = {}) {
-    return transformer_->memory(obs, lengths);
+  // obs (B, T, obs_dim), lengths (B), step_offsets (B) (training's random timestep offsets)
+  // -> what the decoders attend to
+  MemoryTokens memory(const torch::Tensor& obs, const torch::Tensor& lengths = {},
+                      const torch::Tensor& step_offsets = {}) {
+    return transformer_->memory(obs, lengths, step_offsets);
   }
   // memory, goal_images (B, Q, 3, H, W) -> (B, Q, 12)
   torch::Tensor decode(const MemoryTokens& memory, const torch::Tensor& goal_images) {

@@ -12,8 +12,9 @@
 # its folder + "-seed-N": a second seed side by side ("chimera+kinaema+chimera.s2+kinaema.s2"), and
 # eval compares each Chimera run with the Kinaema run of its own seed (the plain one without it).
 # teacher-check evaluates the teacher on REPRO_CHECK_EPISODES (50) held-out val scenes at
-# distill.max_len and fails, stopping the stages after it, unless it is more than
-# REPRO_TEACHER_MARGIN (5) points above the observation-blind prior at 2m/90 (prior_baseline.py).
+# distill.max_len with the test-shift motion (Table 1's protocol) and fails, stopping the stages
+# after it, unless it is more than REPRO_TEACHER_MARGIN (5) points above the observation-blind
+# prior at 2m/90 (prior_baseline.py).
 # eval and pack take every run the root holds. eval also writes, beside its report, from its
 # predictions.h5: prior_baseline.md (each model against the observation-blind prior) and
 # compare-RUN-vs-kinaema.md / compare-RUN-vs-teacher.md for each Chimera run (compare_models.py).
@@ -85,7 +86,7 @@ stage() {
     data)
       simulate_split train || return
       # held-out scenes, sequences 4x the student's longest, test-shift motion (25 cm / 10 deg)
-      simulate_split test "${test_scenes[@]}" data.forward_m=0.25 data.turn_deg=10 ;;
+      simulate_split test "${test_scenes[@]}" "${test_shift[@]}" ;;
     calibrate) calibrate ;;
     teacher) teacher_stage teacher ;;
     history) teacher_stage history model.teacher.bottleneck=false ;;
@@ -111,6 +112,8 @@ stage() {
     *) echo "repro: unknown stage $1" >&2; return 2 ;;
   esac
 }
+
+test_shift=(data.forward_m=0.25 data.turn_deg=10)  # the paper's test motion (training: 10 cm / 5 deg)
 
 simulate_split() { simulate_file "$1" "$@"; }  # SPLIT [KEY=VALUE...]: ROOT/data/SPLIT.h5
 
@@ -140,20 +143,23 @@ teacher_stage() {  # NAME [KEY=VALUE...]: a history model (LBHT or History Trans
 }
 
 teacher_check() {  # fails unless the teacher beats the prior on held-out scenes at the student's
-  # longest T, the length its cached targets serve: a teacher at the prior distils nothing, and
-  # caching it wastes the run (docs/results/2026-12-19-cpu-history-vs-lbht). The History
-  # Transformer is not checked: no stage after this one needs it.
+  # longest T, the length its cached targets serve, under Table 1's test-shift motion: a teacher
+  # at the prior there distils nothing Table 1 can show, and caching it wastes the run
+  # (docs/results/2026-12-20-h200). The History Transformer is not checked: no stage after this
+  # one needs it.
   local length
   length=$(config_key distill max_len)
   [ -d "$root/teacher" ] ||
     { echo "repro: teacher-check: no teacher in $root (run the teacher stage first)" >&2; return 1; }
-  simulate_split val "data.episodes=${REPRO_CHECK_EPISODES:-50}" "data.episode_length=$length" || return
+  simulate_split val "data.episodes=${REPRO_CHECK_EPISODES:-50}" "data.episode_length=$length" \
+    "${test_shift[@]}" || return
   run_logged teacher-check-eval "$chimera" eval --config "$config" "${extra[@]}" "${data_keys[@]}" \
     "data.val=$root/data/val.h5" eval.split=val "eval.seq_lens=[$length]" eval.save_predictions=true \
     "eval.out=$root/teacher-check" "eval.checkpoints=[$root/teacher]" || return
   run_logged teacher-check python3 scripts/prior_baseline.py "$root/teacher-check/predictions.h5" --markdown \
     --gate "${REPRO_TEACHER_MARGIN:-5}" || {
     echo "repro: teacher-check: the teacher is not ${REPRO_TEACHER_MARGIN:-5} points above the prior at T = $length" \
+      "under the test-shift motion" \
       "(see $root/logs/teacher-check.log); train it on (more steps: REPRO_TEACHER_S) before caching its targets" >&2
     return 1
   }

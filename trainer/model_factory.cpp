@@ -28,6 +28,8 @@ models::ObservationEncoderOptions observation_encoder_options(const config::Conf
   o.vit = vit_options(c);
   o.patch_proj_dim = c.model.encoder.patch_proj_dim;
   o.odom_dim = c.model.encoder.odom_dim;
+  o.odom_scale_m = c.model.encoder.odom_scale_m;
+  o.odom_scale_deg = c.model.encoder.odom_scale_deg;
   return o;
 }
 
@@ -125,6 +127,7 @@ models::TeacherModelOptions teacher_options(const config::Config& c) {
   o.transformer.bottleneck = t.bottleneck;
   o.transformer.tokens = t.tokens;
   o.transformer.causal = t.causal;
+  o.transformer.timestep_age = t.timestep_index == "age";
   o.decoder = pose_decoder_options(c, t.dim, /*mask_token=*/true);
   o.mim.dim = d.dim;
   o.mim.memory_dim = t.dim;

@@ -27,6 +27,16 @@ torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_
   return torch::stack(masks);
 }
 
+torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t max_offset, uint64_t seed,
+                                 int64_t step) {
+  std::vector<int64_t> offsets;
+  for (int64_t episode : episodes) {
+    data::Rng rng(data::mix_seed(seed, static_cast<uint64_t>(step), static_cast<uint64_t>(episode), 0x7473ULL));
+    offsets.push_back(max_offset > 0 ? rng.uniform_int(0, max_offset) : 0);
+  }
+  return torch::tensor(offsets, torch::kLong);
+}
+
 std::vector<double> global_mean_scales(const std::vector<torch::Tensor>& valid, launch::Communicator& comm) {
   std::vector<double> local;
   for (const auto& v : valid) local.push_back(v.sum().item<double>());  // host tensors: no device sync

@@ -19,6 +19,11 @@ namespace chimera::trainer {
 torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_t queries, int64_t patches,
                                     double ratio, uint64_t seed, int64_t step);
 
+// (B) long: sample b's offset, uniform in [0, max_offset], from a generator seeded by
+// (seed, step, episodes[b]). max_offset 0 gives zeros.
+torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t max_offset, uint64_t seed,
+                                 int64_t step);
+
 // The factor that turns this rank's mean over its `valid` queries into its share
 // of the global mean over every rank's valid queries (the reducer then averages
 // over ranks): local_valid * world / global_valid. One all-reduce of a count.

@@ -57,6 +57,10 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
                                                                       config.model.decoder.mim_mask_ratio,
                                                                       config.train.seed, step),
                                                 device);
+        torch::Tensor step_offsets;  // undefined when off: the plain indices
+        if (config.train.timestep_offset_max > 0)
+          step_offsets = data::to_device_async(
+              per_sample_offsets(batch.episodes, config.train.timestep_offset_max, config.train.seed, step), device);
         // Each rank's share of the global mean over valid queries (ranks may have different counts).
         const double rpe_scale = global_mean_scale(q.valid, session.communicator());
 
@@ -64,7 +68,7 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
         {
           AutocastGuard autocast(device, config.train.bf16);
           const auto obs = teacher->encode_frames(images, odometry);  // (B, T, D)
-          const auto memory = teacher->memory(obs);
+          const auto memory = teacher->memory(obs, {}, step_offsets);
           rpe = rpe_scale * models::rpe_loss(teacher->decode(memory, goals).to(torch::kFloat32), target, valid);
           mim = models::mim_loss(teacher->mim(memory, goals, mask).to(torch::kFloat32), goals, mask, patch);
         }

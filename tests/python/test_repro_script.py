@@ -9,6 +9,7 @@ import re
 import subprocess
 import tarfile
 
+import h5py
 import yaml
 
 from conftest import CHIMERA_BIN, SOURCE_DIR
@@ -44,6 +45,12 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     check = json.loads((root / "teacher-check" / "results.json").read_text())
     assert [m["name"] for m in check["models"]] == ["LBHT (teacher)"], check["models"]
     assert [row["seq_len"] for row in check["models"][0]["table"]] == [32]
+    # ... under Table 1's protocol: the test-shift motion, as the test split has it.
+    for split in ("val", "test"):
+        with h5py.File(root / "data" / f"{split}.h5", "r") as f:
+            assert (f.attrs["forward_m"], f.attrs["turn_deg"]) == (0.25, 10.0), split
+    with h5py.File(root / "data" / "train.h5", "r") as f:
+        assert (f.attrs["forward_m"], f.attrs["turn_deg"]) == (0.10, 5.0)
 
     steps = {k: int(v) for k, v in steps_env(root).items()}
     assert steps["TEACHER_STEPS"] > 0 and steps["STUDENT_STEPS"] > 0, steps

@@ -21,6 +21,8 @@ struct EncoderConfig {
   double layerscale_init = 1.0;
   int64_t patch_proj_dim = 64;  // each patch token 384 -> 64
   int64_t odom_dim = 64;        // odometry MLP 7 -> 64
+  double odom_scale_m = 0.0;    // > 0: odometry read in units of this step and odom_scale_deg
+  double odom_scale_deg = 5.0;
   std::string weights = "";     // optional DINOv2 state dict (torch.save) for every ViT; see models/vit_weights.h
   bool freeze = false;          // freezes the observation and goal encoders' ViTs
 
@@ -35,6 +37,9 @@ struct EncoderConfig {
     v.field("layerscale_init", layerscale_init, "LayerScale initial gamma");
     v.field("patch_proj_dim", patch_proj_dim, "per-patch projection width of the observation token");
     v.field("odom_dim", odom_dim, "odometry embedding width");
+    v.field("odom_scale_m", odom_scale_m,
+            "> 0: the odometry MLP reads translations in this unit (the training step, e.g. 0.10) (0 = raw u_t)");
+    v.field("odom_scale_deg", odom_scale_deg, "rotation unit of the normalised odometry (the training turn)");
     v.field("weights", weights, "DINOv2 state dict (torch.save of a plain dict) loaded into every ViT (empty = random init)");
     v.field("freeze", freeze, "freeze every ViT (observation and goal encoders)");
   }
@@ -48,6 +53,8 @@ struct EncoderConfig {
     c.positive("pos_grid", pos_grid);
     c.positive("patch_proj_dim", patch_proj_dim);
     c.positive("odom_dim", odom_dim);
+    c.non_negative("odom_scale_m", odom_scale_m);
+    c.require(odom_scale_deg > 0 && odom_scale_deg < 180, "odom_scale_deg", "must be in (0, 180)", odom_scale_deg);
   }
 };
 
@@ -197,6 +204,7 @@ struct TeacherConfig {
   int64_t heads = 24;
   double mlp_ratio = 4.0;
   bool causal = false;
+  std::string timestep_index = "absolute";  // absolute | age (models/history_transformer.h)
 
   template <class V>
   void visit(V& v) {
@@ -207,6 +215,8 @@ struct TeacherConfig {
     v.field("heads", heads, "attention heads");
     v.field("mlp_ratio", mlp_ratio, "MLP hidden / dim");
     v.field("causal", causal, "causal attention (ablation; the paper's teacher is non-causal)");
+    v.field("timestep_index", timestep_index,
+            "absolute (frame t of the episode) | age (steps before the newest frame) for the timestep embedding");
   }
   void validate(const Validator& c) const {
     c.positive("tokens", tokens);
@@ -215,6 +225,7 @@ struct TeacherConfig {
     c.positive("heads", heads);
     c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.teacher.dim", heads);
     c.positive("mlp_ratio", mlp_ratio);
+    c.one_of("timestep_index", timestep_index, {"absolute", "age"});
   }
 };
 

@@ -27,6 +27,9 @@ struct TrainConfig {
   int64_t epochs = 600;
   int64_t steps = 0;  // > 0 overrides epochs
   int64_t queries = 16;  // query views per sequence (at the end of the prefix)
+  // Teacher: each training sequence's timestep indices are shifted by a per-sample offset drawn
+  // from [0, this] (0 = off), so indices a longer test sequence reaches have been trained on.
+  int64_t timestep_offset_max = 0;
   double rpe_weight = 1.0;
   double mim_weight = 1.0;
   bool bf16 = true;  // autocast on GPU; ignored on CPU
@@ -63,6 +66,8 @@ struct TrainConfig {
     v.field("epochs", epochs, "training epochs");
     v.field("steps", steps, "optimizer steps (> 0 overrides epochs)");
     v.field("queries", queries, "query views per sequence");
+    v.field("timestep_offset_max", timestep_offset_max,
+            "teacher: per-sample random offset in [0, this] added to the timestep indices in training (0 = off)");
     v.field("rpe_weight", rpe_weight, "weight of L_RPE");
     v.field("mim_weight", mim_weight, "weight of L_MIM (teacher)");
     v.field("bf16", bf16, "bf16 autocast on GPU");
@@ -94,6 +99,7 @@ struct TrainConfig {
     c.positive("epochs", epochs);
     c.non_negative("steps", steps);
     c.positive("queries", queries);
+    c.non_negative("timestep_offset_max", timestep_offset_max);
     c.non_negative("rpe_weight", rpe_weight);
     c.non_negative("mim_weight", mim_weight);
     c.positive("log_every", log_every);
