@@ -13,7 +13,11 @@ ObservationEncoderImpl::ObservationEncoderImpl(const ObservationEncoderOptions& 
               "ObservationEncoder: normalised odometry needs odom_in = 7 and odom_scale_deg in (0, 180)");
   vit_ = register_module("vit", ViT(o.vit));
   patch_proj_ = register_module("patch_proj", make_linear(o.vit.embed_dim, o.patch_proj_dim));
-  odom_mlp_ = register_module("odom_mlp", Mlp(MlpOptions{o.odom_in, o.odom_dim, o.odom_dim}));
+  if (o.odom_linear) {
+    odom_proj_ = register_module("odom_proj", make_linear(o.odom_in, o.odom_dim));
+  } else {
+    odom_mlp_ = register_module("odom_mlp", Mlp(MlpOptions{o.odom_in, o.odom_dim, o.odom_dim}));
+  }
 }
 
 torch::Tensor ObservationEncoderImpl::forward(const torch::Tensor& images, const torch::Tensor& odometry) {
@@ -22,7 +26,8 @@ torch::Tensor ObservationEncoderImpl::forward(const torch::Tensor& images, const
               odometry.sizes());
   auto patches = patch_proj_(vit_(images));  // (N, P, patch_proj_dim)
   auto x = patches.flatten(1);               // (N, P * patch_proj_dim)
-  auto u = odom_mlp_(normalize_odometry(odometry).to(x.dtype()));  // (N, odom_dim)
+  const auto odom = normalize_odometry(odometry).to(x.dtype());
+  auto u = options.odom_linear ? odom_proj_(odom) : odom_mlp_(odom);  // (N, odom_dim)
   return torch::cat({x, u}, 1);
 }
 

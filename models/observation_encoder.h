@@ -5,7 +5,9 @@
 //   images (N, 3, H, W) ImageNet-normalised, odometry (N, 7) = t (3) + unit quaternion (w, x, y, z)
 //   -> (N, out_dim())
 // Submodules: vit (ViT-S/14, DINOv2 names), patch_proj (Linear D -> patch_proj_dim),
-// odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim).
+// odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim), or with odom_linear the single
+// Linear odom_proj (7 -> odom_dim): an embedding linear in u_t, so a step 2.5x the training one
+// is embedded as 2.5x its displacement from the no-motion embedding instead of an MLP's guess.
 // Odometry normalisation (odom_scale_m > 0): the MLP reads u_t in units of one training action,
 //   (t / s_m, (1 − q_w) / (1 − cos(s_θ/2)), q_xyz / sin(s_θ/2)),
 // so a 10 cm step and a 5° turn are unit inputs and the 25 cm / 10° test motion is 2.5 and ~2,
@@ -26,6 +28,7 @@ struct ObservationEncoderOptions {
   int64_t odom_dim = 64;
   double odom_scale_m = 0.0;    // > 0: translation unit of the normalised odometry (0 = raw u_t)
   double odom_scale_deg = 5.0;  // rotation unit (used when odom_scale_m > 0)
+  bool odom_linear = false;     // odom_proj (Linear) instead of odom_mlp
 
   int64_t out_dim() const { return vit.num_patches() * patch_proj_dim + odom_dim; }
 };
@@ -44,7 +47,8 @@ class ObservationEncoderImpl : public torch::nn::Module {
   ObservationEncoderOptions options;
   ViT vit_{nullptr};
   Linear patch_proj_{nullptr};
-  Mlp odom_mlp_{nullptr};
+  Mlp odom_mlp_{nullptr};        // unless odom_linear
+  Linear odom_proj_{nullptr};    // odom_linear only
 };
 TORCH_MODULE(ObservationEncoder);
 

@@ -30,6 +30,7 @@ models::ObservationEncoderOptions observation_encoder_options(const config::Conf
   o.odom_dim = c.model.encoder.odom_dim;
   o.odom_scale_m = c.model.encoder.odom_scale_m;
   o.odom_scale_deg = c.model.encoder.odom_scale_deg;
+  o.odom_linear = c.model.encoder.odom_embed == "linear";
   return o;
 }
 

@@ -37,6 +37,17 @@ torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t m
   return torch::tensor(offsets, torch::kLong);
 }
 
+torch::Tensor per_sample_frame_mask(const std::vector<int64_t>& episodes, int64_t frames, double p, uint64_t seed,
+                                    int64_t step) {
+  std::vector<torch::Tensor> rows;
+  for (int64_t episode : episodes) {
+    auto generator = at::make_generator<at::CPUGeneratorImpl>(
+        data::mix_seed(seed, static_cast<uint64_t>(step), static_cast<uint64_t>(episode), 0x6f646fULL));
+    rows.push_back(torch::rand({frames}, generator) < p);
+  }
+  return torch::stack(rows);
+}
+
 std::vector<double> global_mean_scales(const std::vector<torch::Tensor>& valid, launch::Communicator& comm) {
   std::vector<double> local;
   for (const auto& v : valid) local.push_back(v.sum().item<double>());  // host tensors: no device sync

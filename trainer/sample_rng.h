@@ -24,6 +24,11 @@ torch::Tensor per_sample_patch_mask(const std::vector<int64_t>& episodes, int64_
 torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t max_offset, uint64_t seed,
                                  int64_t step);
 
+// (B, T) bool, true with probability p: sample b's row from a generator seeded by
+// (seed, step, episodes[b]).
+torch::Tensor per_sample_frame_mask(const std::vector<int64_t>& episodes, int64_t frames, double p, uint64_t seed,
+                                    int64_t step);
+
 // The factor that turns this rank's mean over its `valid` queries into its share
 // of the global mean over every rank's valid queries (the reducer then averages
 // over ranks): local_valid * world / global_valid. One all-reduce of a count.

@@ -47,7 +47,14 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
         const data::Batch batch = loader.next();
         const data::QuerySet& q = batch.queries.back();
         const auto images = data::normalize_on_device(batch.rgb, device);  // (B, T, 3, S, S)
-        const auto odometry = batch.odometry.to(device, true);
+        auto odometry = batch.odometry;  // (B, T, 7)
+        if (config.train.odometry_dropout > 0) {
+          const auto dropped = per_sample_frame_mask(batch.episodes, batch.length, config.train.odometry_dropout,
+                                                     config.train.seed, step);
+          odometry = odometry.masked_fill(dropped.unsqueeze(-1), 0.0);
+          odometry.select(-1, 3).masked_fill_(dropped, 1.0);  // identity: t = 0, q = (1, 0, 0, 0)
+        }
+        odometry = odometry.to(device, true);
         const auto goals = data::normalize_on_device(q.images, device, q.valid);  // (B, Q, 3, S, S)
         // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
         const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));

@@ -118,6 +118,94 @@ TEST_F(HistoryTransformerTest, HistoryTransformerDecoderIgnoresPaddedFrames) {
   EXPECT_FALSE(torch::allclose(pose[0], pose2[0], 1e-5, 1e-5));
 }
 
+TEST_F(HistoryTransformerTest, TimestepIndexAbsoluteOrAge) {
+  auto o = tiny_transformer_options(true);
+  HistoryTransformer absolute(o);
+  EXPECT_TRUE(absolute->timestep_index(2, 4, torch::tensor({4, 2}), 1, torch::kCPU)
+                  .equal(torch::tensor({{1, 2, 3, 4}}, torch::kLong)));
+  o.timestep_age = true;
+  HistoryTransformer age(o);
+  // The newest observed frame is 0; padded frames after it are clamped to 0 (and key-masked).
+  EXPECT_TRUE(age->timestep_index(2, 4, torch::tensor({4, 2}), 1, torch::kCPU)
+                  .equal(torch::tensor({{3, 2, 1, 0}, {1, 0, 0, 0}}, torch::kLong)));
+  EXPECT_TRUE(age->timestep_index(1, 3, {}, 1, torch::kCPU).equal(torch::tensor({{2, 1, 0}}, torch::kLong)));
+}
+
+TEST_F(HistoryTransformerTest, AgeIndexKeepsPrefixesIndependentOfPadding) {
+  // What the cache builder and eval rely on: B̃ of a prefix padded to T equals the prefix alone,
+  // also when every index depends on the prefix's own length.
+  auto o = tiny_transformer_options(true);
+  o.timestep_age = true;
+  torch::manual_seed(5);
+  HistoryTransformer lbht(o);
+  auto episode = obs.narrow(0, 0, 1);
+  auto all = lbht->bottleneck(episode.expand({3, 6, 20}), torch::tensor({2, 4, 6}));
+  for (int64_t i = 0; i < 3; ++i) {
+    auto alone = lbht->bottleneck(episode.narrow(1, 0, 2 * (i + 1)));
+    EXPECT_TRUE(torch::allclose(all.narrow(0, i, 1), alone, 1e-5, 1e-6)) << i;
+  }
+  // The same weights with absolute indices: a one-frame prefix is index 1 there, age 0 here.
+  torch::manual_seed(5);
+  HistoryTransformer absolute(tiny_transformer_options(true));
+  auto one = obs.narrow(0, 0, 1).narrow(1, 0, 1);
+  EXPECT_FALSE(torch::allclose(absolute->bottleneck(one), lbht->bottleneck(one), 1e-4, 1e-4));
+  EXPECT_TRUE(torch::allclose(absolute->forward(one, {}, /*first_step=*/0).bottleneck, lbht->bottleneck(one), 1e-6,
+                              1e-7));
+}
+
+TEST_F(HistoryTransformerTest, StepOffsetsShiftTheIndicesPerSample) {
+  HistoryTransformer lbht(tiny_transformer_options(true));
+  auto lengths = torch::tensor({6, 6});
+  auto plain = lbht->forward(obs, lengths).bottleneck;
+  // Zero offsets are the plain indices; an offset of k on sample 1 equals first_step = 1 + k.
+  EXPECT_TRUE(torch::allclose(lbht->forward(obs, lengths, 1, torch::tensor({0, 0})).bottleneck, plain, 1e-6, 1e-7));
+  auto shifted = lbht->forward(obs, lengths, 1, torch::tensor({0, 7})).bottleneck;
+  EXPECT_TRUE(torch::allclose(shifted[0], plain[0], 1e-6, 1e-7));
+  EXPECT_TRUE(torch::allclose(shifted[1], lbht->forward(obs, lengths, 8).bottleneck[1], 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(shifted[1], plain[1], 1e-4, 1e-4));
+  EXPECT_THROW(lbht->forward(obs, lengths, 1, torch::tensor({1, 2, 3})), c10::Error);
+}
+
+TEST(ObservationEncoder, NormalisedOdometryReadsOneTrainingActionAsUnitInputs) {
+  auto o = testing::tiny_obs_options();
+  o.odom_scale_m = 0.1;
+  o.odom_scale_deg = 5.0;
+  ObservationEncoder enc(o);
+  const double h5 = 2.5 * M_PI / 180.0, h10 = 5.0 * M_PI / 180.0;
+  auto u = torch::tensor({{0.0, 0.0, -0.1, 1.0, 0.0, 0.0, 0.0},                          // forward 10 cm
+                          {0.0, 0.0, 0.0, std::cos(h5), 0.0, std::sin(h5), 0.0},         // left 5 deg
+                          {0.0, 0.0, -0.25, std::cos(h10), 0.0, -std::sin(h10), 0.0}},   // test shift
+                         torch::kFloat32);
+  auto n = enc->normalize_odometry(u);
+  EXPECT_TRUE(torch::allclose(n[0], torch::tensor({0.f, 0.f, -1.f, 0.f, 0.f, 0.f, 0.f}), 1e-5, 1e-6)) << n[0];
+  EXPECT_TRUE(torch::allclose(n[1], torch::tensor({0.f, 0.f, 0.f, 1.f, 0.f, 1.f, 0.f}), 1e-4, 1e-5)) << n[1];
+  // 25 cm is 2.5 units; a 10 deg turn is sin(5)/sin(2.5) ~ 2 and (1 - cos 5)/(1 - cos 2.5) ~ 4.
+  EXPECT_NEAR(n[2][2].item<float>(), -2.5, 1e-5);
+  EXPECT_NEAR(n[2][5].item<float>(), -std::sin(h10) / std::sin(h5), 1e-4);
+  EXPECT_NEAR(n[2][3].item<float>(), (1 - std::cos(h10)) / (1 - std::cos(h5)), 1e-3);
+  ObservationEncoder raw(testing::tiny_obs_options());  // odom_scale_m = 0: u_t as it is
+  EXPECT_TRUE(raw->normalize_odometry(u).equal(u));
+}
+
+TEST(ObservationEncoder, LinearOdometryEmbeddingScalesWithTheStep) {
+  // odom_embed = linear: e(u) = W n(u) + b, so a 25 cm step is 2.5 times a 10 cm step's
+  // displacement from the no-motion embedding (the MLP has no such guarantee).
+  auto o = testing::tiny_obs_options();
+  o.odom_scale_m = 0.1;
+  o.odom_linear = true;
+  torch::manual_seed(3);
+  ObservationEncoder enc(o);
+  EXPECT_TRUE(enc->odom_proj_);
+  EXPECT_FALSE(enc->odom_mlp_);
+  auto images = torch::randn({3, 3, 28, 28});
+  auto u = torch::tensor({{0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0},
+                          {0.0, 0.0, -0.1, 1.0, 0.0, 0.0, 0.0},
+                          {0.0, 0.0, -0.25, 1.0, 0.0, 0.0, 0.0}}, torch::kFloat32);
+  auto odom = enc->forward(images, u).narrow(1, o.out_dim() - o.odom_dim, o.odom_dim);  // (3, odom_dim)
+  EXPECT_TRUE(torch::allclose(odom[2] - odom[0], 2.5 * (odom[1] - odom[0]), 1e-4, 1e-5));
+  EXPECT_GT((odom[1] - odom[0]).abs().max().item<float>(), 1e-3);
+}
+
 TEST(TeacherModel, TinyEndToEndWithMim) {
   torch::manual_seed(2);
   TeacherModel t(tiny_teacher_options());

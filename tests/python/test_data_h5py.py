@@ -94,6 +94,27 @@ def test_odometry_integrates_to_poses(episode_file):
         assert abs(abs(np.dot(q / np.linalg.norm(q), poses[k, 3:])) - 1) < 1e-5
 
 
+def test_odometry_error_drifts_from_the_poses_and_is_in_the_manifest(episode_file, tmp_path):
+    """With data.odometry_error the stored odometry is an estimate: the poses and images are
+    those of the exact file, the integrated odometry drifts away from the poses, and the manifest
+    records the error model."""
+    noisy = str(tmp_path / "noisy.h5")
+    r = simulate(noisy, "data.odometry_error.scale_std=0.05", "data.odometry_error.yaw_drift_std=0.05",
+                 "data.odometry_error.trans_per_m=0.05")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(noisy, "r") as f, h5py.File(episode_file, "r") as exact:
+        assert np.array_equal(f["frames/pose"][()], exact["frames/pose"][()])
+        assert np.array_equal(f["frames/rgb"][0], exact["frames/rgb"][0])
+        odom, true_odom = f["frames/odometry"][0].astype(np.float64), exact["frames/odometry"][0].astype(np.float64)
+        moved = np.linalg.norm(true_odom[1:, :3], axis=1) > 0
+        assert np.array_equal(np.linalg.norm(odom[1:, :3], axis=1) > 0, moved)  # a blocked step stays one
+        assert not np.allclose(odom[1:][moved], true_odom[1:][moved], atol=1e-4)
+        manifest = json.loads(f.attrs["manifest"])
+    assert manifest["odometry_error"]["scale_std"] == 0.05
+    assert manifest["odometry_error"]["yaw_drift_std"] == 0.05
+    assert manifest["odometry_error"]["rot_per_rad"] == 0.0
+
+
 def test_deterministic(episode_file, tmp_path):
     again = str(tmp_path / "again.h5")
     assert simulate(again, "data.threads=1").returncode == 0

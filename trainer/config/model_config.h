@@ -23,6 +23,7 @@ struct EncoderConfig {
   int64_t odom_dim = 64;        // odometry MLP 7 -> 64
   double odom_scale_m = 0.0;    // > 0: odometry read in units of this step and odom_scale_deg
   double odom_scale_deg = 5.0;
+  std::string odom_embed = "mlp";  // mlp (paper) | linear (models/observation_encoder.h)
   std::string weights = "";     // optional DINOv2 state dict (torch.save) for every ViT; see models/vit_weights.h
   bool freeze = false;          // freezes the observation and goal encoders' ViTs
 
@@ -40,6 +41,7 @@ struct EncoderConfig {
     v.field("odom_scale_m", odom_scale_m,
             "> 0: the odometry MLP reads translations in this unit (the training step, e.g. 0.10) (0 = raw u_t)");
     v.field("odom_scale_deg", odom_scale_deg, "rotation unit of the normalised odometry (the training turn)");
+    v.field("odom_embed", odom_embed, "mlp (the paper's odometry MLP) | linear (one Linear: linear in u_t)");
     v.field("weights", weights, "DINOv2 state dict (torch.save of a plain dict) loaded into every ViT (empty = random init)");
     v.field("freeze", freeze, "freeze every ViT (observation and goal encoders)");
   }
@@ -55,6 +57,7 @@ struct EncoderConfig {
     c.positive("odom_dim", odom_dim);
     c.non_negative("odom_scale_m", odom_scale_m);
     c.require(odom_scale_deg > 0 && odom_scale_deg < 180, "odom_scale_deg", "must be in (0, 180)", odom_scale_deg);
+    c.one_of("odom_embed", odom_embed, {"mlp", "linear"});
   }
 };
 

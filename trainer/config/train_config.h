@@ -30,6 +30,9 @@ struct TrainConfig {
   // Teacher: each training sequence's timestep indices are shifted by a per-sample offset drawn
   // from [0, this] (0 = off), so indices a longer test sequence reaches have been trained on.
   int64_t timestep_offset_max = 0;
+  // Teacher: each frame's odometry is replaced by the identity (no motion reported) with this
+  // probability in training, so the model learns to read motion from the images too.
+  double odometry_dropout = 0.0;
   double rpe_weight = 1.0;
   double mim_weight = 1.0;
   bool bf16 = true;  // autocast on GPU; ignored on CPU
@@ -68,6 +71,8 @@ struct TrainConfig {
     v.field("queries", queries, "query views per sequence");
     v.field("timestep_offset_max", timestep_offset_max,
             "teacher: per-sample random offset in [0, this] added to the timestep indices in training (0 = off)");
+    v.field("odometry_dropout", odometry_dropout,
+            "teacher: probability that a training frame's odometry reads as the identity (0 = off)");
     v.field("rpe_weight", rpe_weight, "weight of L_RPE");
     v.field("mim_weight", mim_weight, "weight of L_MIM (teacher)");
     v.field("bf16", bf16, "bf16 autocast on GPU");
@@ -100,6 +105,7 @@ struct TrainConfig {
     c.non_negative("steps", steps);
     c.positive("queries", queries);
     c.non_negative("timestep_offset_max", timestep_offset_max);
+    c.require(odometry_dropout >= 0 && odometry_dropout < 1, "odometry_dropout", "must be in [0, 1)", odometry_dropout);
     c.non_negative("rpe_weight", rpe_weight);
     c.non_negative("mim_weight", mim_weight);
     c.positive("log_every", log_every);
