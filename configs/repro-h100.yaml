@@ -15,6 +15,16 @@ data:
   episode_length: 400
   alt_per_episode: 100
   image_size: 56
+  # The odometry is an estimate (data/odometry_error.h), in training and test alike: ~2-3 % scale
+  # and per-step errors, 0.3 deg of heading drift per metre.
+  odometry_error:
+    scale_std: 0.02
+    turn_scale_std: 0.02
+    yaw_drift_std: 0.005
+    rot_per_rad: 0.03
+    rot_per_m: 0.005
+    trans_per_m: 0.03
+    trans_per_rad: 0.005
   loader_threads: 6
   prefetch_batches: 6
 model:
@@ -25,6 +35,8 @@ model:
     pos_grid: 4
     patch_proj_dim: 8
     odom_dim: 16
+    odom_scale_m: 0.10    # odometry read in units of one training action (10 cm, 5 deg)
+    odom_scale_deg: 5
   student:
     slots: 20
     dim: 128
@@ -36,6 +48,9 @@ model:
     dim: 128
     layers: 4
     heads: 4
+    # frames indexed by age, with random training offsets (train.timestep_offset_max): the only
+    # change that kept the teacher above the prior at T = 800 (docs/results/2026-12-21-teacher-shift-ablation)
+    timestep_index: age
   decoder:
     dim: 64
     blocks: 1
@@ -45,6 +60,7 @@ model:
 train:
   min_len: 25           # scripts/repro.sh holds T = 25 first, then ramps to 400 (length_hold/ramp_steps)
   max_len: 400
+  timestep_offset_max: 400  # indices up to 800 seen in training (test sequences are 800)
   batch_size: 32
   epochs: 100           # scripts/repro.sh sets train.steps from a timed calibration
   queries: 16
