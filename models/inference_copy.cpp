@@ -2,6 +2,7 @@
 
 #include "models/kinaema.h"
 #include "models/transformer_block.h"
+#include "models/vit.h"
 
 namespace chimera::models {
 namespace {
@@ -20,6 +21,14 @@ void fold_blocks(const StudentModel& copy, const StudentModel& source, bool only
   }
 }
 
+// Every ViT of `model` (the observation and goal encoders).
+std::vector<std::shared_ptr<ViTImpl>> vits_of(const StudentModel& model) {
+  std::vector<std::shared_ptr<ViTImpl>> vits;
+  for (const auto& module : model->modules(/*include_self=*/false))
+    if (auto vit = std::dynamic_pointer_cast<ViTImpl>(module)) vits.push_back(vit);
+  return vits;
+}
+
 }  // namespace
 
 StudentModel inference_copy(const StudentModel& source, const torch::Device& device, torch::Dtype dtype) {
@@ -32,6 +41,7 @@ StudentModel inference_copy(const StudentModel& source, const torch::Device& dev
   fuse_memory_gate(copy);  // after to(): it keeps the views
   refresh_inference_copy(copy, source);
   fold_layer_scales(copy, source);
+  for (const auto& vit : vits_of(copy)) vit->cache_resized_pos_embed();
   return copy;
 }
 
@@ -52,6 +62,7 @@ void refresh_inference_copy(const StudentModel& copy, const StudentModel& source
     target->copy_(item.value());
   }
   fold_blocks(copy, source, /*only_folded=*/true);  // the raw proj / fc2 values just copied, scaled again
+  for (const auto& vit : vits_of(copy)) vit->refresh_resized_pos_embed();  // from the new pos_embed
 }
 
 void fold_layer_scales(const StudentModel& copy, const StudentModel& source) {

@@ -95,7 +95,8 @@ torch::Tensor ViTImpl::features(const torch::Tensor& images, const torch::Tensor
     x = torch::where(mask.unsqueeze(-1).to(torch::kBool), mask_token_.to(x.dtype()).unsqueeze(0), x);
   }
   x = torch::cat({cls_token_.expand({n, -1, -1}).to(x.dtype()), x}, 1);  // (N, 1 + P, D)
-  x = x + resized_pos_embed(gh, gw).to(x.dtype());
+  const bool cached = pos_cache_.defined() && gh == options.grid() && gw == options.grid();
+  x = x + (cached ? pos_cache_ : resized_pos_embed(gh, gw)).to(x.dtype());
   for (const auto& block : *blocks_) x = block->as<TransformerBlock>()->forward(x);
   return norm_(x);
 }
@@ -103,6 +104,17 @@ torch::Tensor ViTImpl::features(const torch::Tensor& images, const torch::Tensor
 torch::Tensor ViTImpl::forward(const torch::Tensor& images, const torch::Tensor& mask) {
   auto x = forward_features(images, mask);
   return x.narrow(1, 1, x.size(1) - 1);
+}
+
+void ViTImpl::cache_resized_pos_embed() {
+  torch::NoGradGuard no_grad;
+  pos_cache_ = resized_pos_embed(options.grid(), options.grid()).clone();
+}
+
+void ViTImpl::refresh_resized_pos_embed() {
+  if (!pos_cache_.defined()) return;
+  torch::NoGradGuard no_grad;
+  pos_cache_.copy_(resized_pos_embed(options.grid(), options.grid()));
 }
 
 void ViTImpl::set_activation_checkpointing(int64_t chunk) {

@@ -61,6 +61,14 @@ class ViTImpl : public torch::nn::Module {
   // Loads a DINOv2-named state dict written by torch.save (see vit_weights.h).
   void load_weights(const std::string& path);
 
+  // Inference copies (models/inference_copy.h): pos_embed resized once to the options' grid, a
+  // constant between weight updates, instead of a bicubic resize on every forward. Forwards at
+  // that grid read the cache; refresh_resized_pos_embed recomputes it in place, so a captured
+  // CUDA graph keeps reading the same storage. Training modules never set it.
+  void cache_resized_pos_embed();
+  void refresh_resized_pos_embed();
+  bool has_resized_pos_embed() const { return pos_cache_.defined(); }
+
   ViTOptions options;
   torch::Tensor cls_token_;   // (1, 1, D)
   torch::Tensor pos_embed_;   // (1, 1 + pos_grid^2, D)
@@ -75,6 +83,7 @@ class ViTImpl : public torch::nn::Module {
 
   bool frozen_ = false;
   int64_t checkpoint_chunk_ = 0;
+  torch::Tensor pos_cache_;  // (1, 1 + grid^2, D): resized_pos_embed(grid, grid), or undefined
 };
 TORCH_MODULE(ViT);
 

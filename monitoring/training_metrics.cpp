@@ -41,10 +41,10 @@ TrainingMetrics::TrainingMetrics(std::shared_ptr<prometheus::Registry> registry,
       checkpoint_every_steps_(checkpoint_every_steps) {
   if (!registry_)
     throw std::invalid_argument("TrainingMetrics: null registry");
-  if (labels_.stage != "teacher" && labels_.stage != "distill" &&
+  if (labels_.stage != "teacher" && labels_.stage != "distill" && labels_.stage != "pretrain" &&
       labels_.stage != "cache" && labels_.stage != "eval")
     throw std::invalid_argument(
-        "TrainingMetrics: stage must be teacher|distill|cache|eval (got '" +
+        "TrainingMetrics: stage must be teacher|distill|pretrain|cache|eval (got '" +
         labels_.stage + "')");
   const prometheus::Labels constant = {{"job", labels_.job},
                                        {"stage", labels_.stage},

@@ -2,8 +2,12 @@
 # The paper's Table 1 on Chimera's own simulator (issue 13): LBHT teacher, Chimera student
 # distilled from its cached bottleneck, Kinaema baseline (same student, lambda = 0), eval.
 #   scripts/repro.sh STAGE...     stages run in order; "a+b" runs a and b at the same time
-# STAGE: data | calibrate | teacher | history | teacher-check | cache | chimera | chimera@W | kinaema | eval |
-#        eval-train-motion | pack DIR | unpack DIR, and a student stage at another seed: STUDENT.sN
+# STAGE: data | encoder | calibrate | teacher | history | teacher-check | cache | chimera | chimera@W |
+#        kinaema | eval | eval-train-motion | pack DIR | unpack DIR, and a student stage at another
+#        seed: STUDENT.sN
+# encoder pre-trains the frame encoder's ViT (chimera pretrain-encoder, REPRO_ENCODER_STEPS steps,
+# default 3000) into ROOT/encoder; once ROOT/encoder/encoder.pt exists, every later training
+# stage starts its ViTs from it (model.encoder.weights).
 # history is the History Transformer baseline (the teacher without its bottleneck, paper Table 3),
 # trained in ROOT/history on the teacher's schedule ("teacher+history" runs both at once).
 # chimera@W is Chimera at distill.weight (lambda) W in ROOT/chimera-lambda-W, beside the config's
@@ -87,6 +91,9 @@ stage() {
       simulate_split train || return
       # held-out scenes, sequences 4x the student's longest, test-shift motion (25 cm / 10 deg)
       simulate_split test "${test_scenes[@]}" "${test_shift[@]}" ;;
+    encoder)
+      run_logged encoder "$chimera" pretrain-encoder --config "$config" "${extra[@]}" "${data_keys[@]}" \
+        checkpoint.resume=auto "pretrain.out=$root/encoder" "train.steps=${REPRO_ENCODER_STEPS:-3000}" ;;
     calibrate) calibrate ;;
     teacher) teacher_stage teacher ;;
     history) teacher_stage history model.teacher.bottleneck=false ;;
@@ -134,9 +141,10 @@ evaluate() {  # OUT SPLIT [KEY=VALUE...]: every run the root holds on SPLIT, int
 }
 
 teacher_stage() {  # NAME [KEY=VALUE...]: a history model (LBHT or History Transformer) trained in ROOT/NAME
-  local name=$1
+  local name=$1 weights
   shift
-  run_logged "$name" "$chimera" train-teacher --config "$config" "${extra[@]}" "${data_keys[@]}" \
+  weights=$(encoder_key)
+  run_logged "$name" "$chimera" train-teacher --config "$config" "${extra[@]}" "${data_keys[@]}" ${weights:+"$weights"} \
     checkpoint.resume=auto "train.out=$root/$name" "$(from_steps_env train.steps TEACHER_STEPS)" \
     "$(from_steps_env train.length_hold_steps TEACHER_HOLD_STEPS)" \
     "$(from_steps_env train.length_ramp_steps TEACHER_RAMP_STEPS)" "$@"
@@ -207,12 +215,19 @@ analysis() {  # FILE SCRIPT ARGS...: python3 SCRIPT's output in FILE, or fail na
 
 student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained in ROOT/NAME, or at
   # another seed (a STUDENT.sN stage's seed_suffix and seed_key) in ROOT/NAME-seed-N
-  local name=$1${seed_suffix:-} batch_key
+  local name=$1${seed_suffix:-} batch_key weights
   shift
   batch_key=$(student_batch_key) || return
-  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" ${batch_key:+"$batch_key"} \
+  weights=$(encoder_key)
+  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" ${weights:+"$weights"} \
+    ${batch_key:+"$batch_key"} \
     checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@" \
     ${seed_key:+"$seed_key"}
+}
+
+encoder_key() {  # model.encoder.weights=ROOT/encoder/encoder.pt once the encoder stage has finished
+  [ -f "$root/encoder/encoder.pt" ] && echo "model.encoder.weights=$root/encoder/encoder.pt"
+  return 0
 }
 
 student_batch_key() {  # the students' train.batch_size key: REPRO_STUDENT_BATCH, else what calibrate
@@ -325,7 +340,9 @@ while [ $# -gt 0 ]; do
       out=${2:?pack DIR}
       shift
       mkdir -p "$out"
-      for run in $(run_dirs); do tar -cf "$out/repro-$run.tar" -C "$root" "$run"; done
+      for run in $(run_dirs) $([ -d "$root/encoder" ] && echo encoder); do
+        tar -cf "$out/repro-$run.tar" -C "$root" "$run"
+      done
       meta=(logs)
       [ -f "$root/steps.env" ] && meta+=(steps.env)
       for dir in eval eval-train-motion teacher-check; do [ -d "$root/$dir" ] && meta+=("$dir"); done

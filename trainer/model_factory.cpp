@@ -141,17 +141,19 @@ models::TeacherModelOptions teacher_options(const config::Config& c) {
 }
 
 namespace {
+void load_encoder_weights(const config::Config& c, models::ViTImpl& vit) {
+  if (c.model.encoder.weights.empty()) return;
+  try {
+    vit.load_weights(c.model.encoder.weights);
+  } catch (const std::runtime_error& err) {
+    throw std::runtime_error(std::string("model.encoder.weights: ") + err.what());
+  }
+}
+
 void prepare_vits(const config::Config& c, std::initializer_list<models::ViTImpl*> vits, bool load_weights) {
-  const auto& e = c.model.encoder;
   for (auto* vit : vits) {
-    if (load_weights && !e.weights.empty()) {
-      try {
-        vit->load_weights(e.weights);
-      } catch (const std::runtime_error& err) {
-        throw std::runtime_error(std::string("model.encoder.weights: ") + err.what());
-      }
-    }
-    vit->set_frozen(e.freeze);
+    if (load_weights) load_encoder_weights(c, *vit);
+    vit->set_frozen(c.model.encoder.freeze);
   }
 }
 }  // namespace
@@ -192,6 +194,13 @@ models::TeacherModel make_teacher(const config::Config& c, bool load_weights) {
   models::TeacherModel m(teacher_options(c));
   prepare_vits(c, {m->obs_encoder_->vit_.get(), m->decoder_->goal_encoder_.get()}, load_weights);
   m->set_activation_checkpointing(activation_checkpointing(c));
+  return m;
+}
+
+models::EncoderPretrainer make_encoder_pretrainer(const config::Config& c, bool load_weights) {
+  models::EncoderPretrainer m(vit_options(c));
+  if (load_weights) load_encoder_weights(c, *m->vit_);
+  if (c.train.activation_checkpointing != "none") m->vit_->set_activation_checkpointing(c.train.recompute_chunk);
   return m;
 }
 

@@ -7,6 +7,7 @@
 // observation encoder's and the goal encoder's); `model.encoder.freeze` freezes them all.
 #include <string>
 
+#include "models/encoder_pretrainer.h"
 #include "models/student_model.h"
 #include "models/teacher_model.h"
 #include "trainer/config/config.h"
@@ -40,5 +41,8 @@ models::ActivationCheckpointing activation_checkpointing(const config::Config& c
 // `load_weights = false` skips model.encoder.weights (e.g. when a checkpoint is restored next).
 models::StudentModel make_student(const config::Config& config, bool load_weights = true);
 models::TeacherModel make_teacher(const config::Config& config, bool load_weights = true);
+// The ViT of model.encoder.* with its masked-image-modelling head (`chimera pretrain-encoder`),
+// starting from model.encoder.weights when set (e.g. DINOv2, to adapt it to the simulator).
+models::EncoderPretrainer make_encoder_pretrainer(const config::Config& config, bool load_weights = true);
 
 }  // namespace chimera

@@ -119,6 +119,29 @@ TEST(InferenceCopy, SameParametersFusedGateFoldedLayerScaleSameOutputs) {
                               s->update(m0, s->obs_encoder_->forward(images, odom)), 1e-5, 1e-6));
 }
 
+TEST(InferenceCopy, PositionalEmbeddingIsResizedOnceAndRefreshed) {
+  // Tiny ViTs store a 3x3 grid and see 2x2 patches: every training forward resizes it.
+  torch::manual_seed(13);
+  StudentModel s(testing::tiny_student_options());
+  auto copy = inference_copy(s, torch::kCPU, torch::kFloat32);
+  for (auto* vit : {copy->obs_encoder_->vit_.get(), copy->decoder_->goal_encoder_.get()})
+    EXPECT_TRUE(vit->has_resized_pos_embed());
+  EXPECT_FALSE(s->obs_encoder_->vit_->has_resized_pos_embed());  // the source resizes per call
+  torch::NoGradGuard no_grad;
+  const auto images = torch::randn({2, 3, 28, 28});
+  const auto expected = s->obs_encoder_->vit_->forward(images);
+  EXPECT_TRUE(torch::allclose(copy->obs_encoder_->vit_->forward(images), expected, 1e-5, 1e-6));
+  // The copy reads its cache, not pos_embed: changing pos_embed alone changes nothing ...
+  auto& vit = *copy->obs_encoder_->vit_;
+  vit.pos_embed_.add_(1.0);
+  EXPECT_TRUE(torch::allclose(vit.forward(images), expected, 1e-5, 1e-6));
+  // ... and refresh recomputes it from the source's new values.
+  s->obs_encoder_->vit_->pos_embed_.mul_(0.5);
+  refresh_inference_copy(copy, s);
+  EXPECT_TRUE(torch::allclose(vit.forward(images), s->obs_encoder_->vit_->forward(images), 1e-5, 1e-6));
+  EXPECT_FALSE(torch::allclose(vit.forward(images), expected, 1e-3, 1e-3));
+}
+
 TEST(StudentStepGraph, ProjectedObservationsEqualTheUpdateLoop) {
   torch::manual_seed(12);
   StudentModel s(testing::tiny_student_options());

@@ -36,10 +36,11 @@ def steps_env(root):
 def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     root = tmp_path / "repro"
     # A tiny teacher trained for seconds is at the prior: a margin of -100 points lets any pass.
-    r = repro(root, "data", "calibrate", "teacher+history", "teacher-check", "cache",
+    r = repro(root, "data", "encoder", "calibrate", "teacher+history", "teacher-check", "cache",
               "chimera+chimera@0.01+kinaema+chimera.s3+kinaema.s3",
               "eval", "eval-train-motion", "pack", tmp_path / "packed", REPRO_TEACHER_MARGIN="-100",
-              REPRO_STUDENT_BATCH="2", REPRO_STUDENT_S="8")  # a few steps even at 1 seq/s (a loaded CI machine)
+              REPRO_STUDENT_BATCH="2", REPRO_STUDENT_S="8",  # a few steps even at 1 seq/s (a loaded CI machine)
+              REPRO_ENCODER_STEPS="2")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     # The check evaluated the teacher on held-out val scenes at the student's longest T.
     check = json.loads((root / "teacher-check" / "results.json").read_text())
@@ -61,6 +62,11 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
     assert teacher_config["steps"] == steps["TEACHER_STEPS"]
     assert teacher_config["length_hold_steps"] == steps["TEACHER_HOLD_STEPS"]
     assert teacher_config["length_ramp_steps"] == steps["TEACHER_RAMP_STEPS"]
+    # The pre-trained encoder seeds every later training stage's ViTs.
+    assert (root / "encoder" / "encoder.pt").is_file()
+    for run in ("teacher", "history", "chimera", "kinaema"):
+        run_config = yaml.safe_load((root / run / "config.yaml").read_text())
+        assert run_config["model"]["encoder"]["weights"] == str(root / "encoder" / "encoder.pt"), run
     history_config = yaml.safe_load((root / "history" / "config.yaml").read_text())
     assert history_config["model"]["teacher"]["bottleneck"] is False
     for key in ("steps", "length_hold_steps", "length_ramp_steps", "min_len", "max_len"):  # the teacher's schedule
@@ -116,7 +122,7 @@ def test_repro_pipeline_runs_every_stage_and_resumes_from_a_pack(tmp_path):
 
     # Every run moves as one tar of < 16 MB; a fresh root unpacks them and resumes: the
     # teacher is already at its last step and trains no further.
-    for run in ("teacher", "history", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
+    for run in ("encoder", "teacher", "history", "chimera", "chimera-lambda-0.01", "kinaema", "meta"):
         tar = tmp_path / "packed" / f"repro-{run}.tar"
         assert 0 < tar.stat().st_size < 16 * 2**20, tar
     with tarfile.open(tmp_path / "packed" / "repro-meta.tar") as meta:

@@ -46,6 +46,7 @@ int not_implemented(const std::string& name);
 void add_config_command(CommandSet& commands);
 void add_simulate_command(CommandSet& commands);
 void add_train_teacher_command(CommandSet& commands);
+void add_pretrain_encoder_command(CommandSet& commands);
 void add_build_cache_command(CommandSet& commands);
 void add_distill_command(CommandSet& commands);
 void add_eval_command(CommandSet& commands);

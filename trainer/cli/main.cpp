@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
 
   CommandSet commands(app);
   add_simulate_command(commands);
+  add_pretrain_encoder_command(commands);
   add_train_teacher_command(commands);
   add_build_cache_command(commands);
   add_distill_command(commands);

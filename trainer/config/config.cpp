@@ -336,6 +336,7 @@ void Config::validate() const {
   model.validate(root.section("model"));
   train.validate(root.section("train"));
   distill.validate(root.section("distill"));
+  pretrain.validate(root.section("pretrain"));
   cache.validate(root.section("cache"));
   optim.validate(root.section("optim"));
   checkpoint.validate(root.section("checkpoint"));

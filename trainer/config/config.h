@@ -15,6 +15,7 @@ struct Config {
   ModelConfig model;
   TrainConfig train;
   DistillConfig distill;
+  PretrainConfig pretrain;
   CacheConfig cache;
   OptimConfig optim;
   CheckpointConfig checkpoint;
@@ -28,6 +29,7 @@ struct Config {
     v.section("model", model);
     v.section("train", train);
     v.section("distill", distill);
+    v.section("pretrain", pretrain);
     v.section("cache", cache);
     v.section("optim", optim);
     v.section("checkpoint", checkpoint);
