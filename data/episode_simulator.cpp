@@ -6,6 +6,7 @@
 #include <string>
 #include <unordered_map>
 
+#include "data/odometry_error.h"
 #include "data/renderer.h"
 #include "data/scene.h"
 #include "models/pose.h"

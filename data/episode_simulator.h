@@ -14,7 +14,7 @@
 #include "data/camera.h"
 #include "data/episode.h"
 #include "data/exploring_agent.h"
-#include "data/odometry_error.h"
+#include "data/odometry_error_options.h"
 
 namespace chimera::data {
 

@@ -7,6 +7,22 @@
 #include "data/episode_schema.h"
 
 namespace chimera::data {
+namespace {
+
+// The error model's settings as a JSON object, one member per field its visit() lists.
+nlohmann::json odometry_error_json(OdometryErrorOptions options) {
+  struct Writer {
+    nlohmann::json& out;
+    void field(const char* name, double value, const char*) { out[name] = value; }
+  };
+  nlohmann::json out = nlohmann::json::object();
+  Writer writer{out};
+  options.visit(writer);
+  return out;
+}
+
+}  // namespace
+
 EpisodeWriter::EpisodeWriter(std::string path, EpisodeFileHeader header)
     : path_(std::move(path)), header_(std::move(header)) {
   if (header_.simulator.empty()) header_.simulator = schema::kSimulator;
@@ -177,11 +193,7 @@ nlohmann::json EpisodeWriter::finish(nlohmann::json manifest) {
                           {"cy", header_.camera.center()}};
     manifest["alt_radius_m"] = header_.alt_radius_m;
     manifest["odometry_noise"] = header_.odometry_noise;
-    const auto& e = header_.odometry_error;
-    manifest["odometry_error"] = {{"scale_std", e.scale_std},     {"turn_scale_std", e.turn_scale_std},
-                                  {"yaw_drift_std", e.yaw_drift_std}, {"rot_per_rad", e.rot_per_rad},
-                                  {"rot_per_m", e.rot_per_m},     {"trans_per_m", e.trans_per_m},
-                                  {"trans_per_rad", e.trans_per_rad}};
+    manifest["odometry_error"] = odometry_error_json(header_.odometry_error);
     manifest["sha256"] = sha;
     manifest["data_sha256"] = data_sha;
     write_attr_string(file_.get(), "manifest", manifest.dump(), temp_path());

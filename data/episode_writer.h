@@ -18,7 +18,7 @@
 
 #include "data/camera.h"
 #include "data/episode.h"
-#include "data/odometry_error.h"
+#include "data/odometry_error_options.h"
 #include "data/hdf5_util.h"
 #include "data/sha256.h"
 

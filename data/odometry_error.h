@@ -16,22 +16,10 @@
 
 #include <torch/types.h>
 
+#include "data/odometry_error_options.h"
+
 namespace chimera::data {
 
-struct OdometryErrorOptions {
-  double scale_std = 0.0;       // per-episode translation scale error (fraction)
-  double turn_scale_std = 0.0;  // per-episode turn scale error (fraction)
-  double yaw_drift_std = 0.0;   // per-episode heading drift per metre driven (rad/m)
-  double rot_per_rad = 0.0;     // per-step turn noise per radian turned
-  double rot_per_m = 0.0;       // per-step turn noise per metre driven (rad/m)
-  double trans_per_m = 0.0;     // per-step translation noise per metre driven
-  double trans_per_rad = 0.0;   // per-step translation noise per radian turned (m/rad)
-
-  bool enabled() const {
-    return scale_std > 0 || turn_scale_std > 0 || yaw_drift_std > 0 || rot_per_rad > 0 || rot_per_m > 0 ||
-           trans_per_m > 0 || trans_per_rad > 0;
-  }
-};
 
 // odometry (T, 7) float64, yaw-only (the simulator's): modified in place, deterministic in seed.
 void apply_odometry_error(torch::Tensor& odometry, const OdometryErrorOptions& options, uint64_t seed);

@@ -17,9 +17,7 @@ data::SimulateOptions simulate_options(const config::Config& config) {
   o.episode.alt_count = d.alt_per_episode;
   o.episode.alt_radius_m = d.alt_radius_m;
   o.episode.odometry_noise = d.odometry_noise;
-  const auto& e = d.odometry_error;
-  o.episode.odometry_error = {e.scale_std,   e.turn_scale_std, e.yaw_drift_std, e.rot_per_rad,
-                              e.rot_per_m,   e.trans_per_m,    e.trans_per_rad};
+  o.episode.odometry_error = d.odometry_error;
   o.episode.motion.forward_m = d.forward_m;
   o.episode.motion.turn_deg = d.turn_deg;
   o.episode.motion.radius_m = d.agent_radius_m;

@@ -7,41 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "data/odometry_error_options.h"
 #include "trainer/config/validator.h"
 
 namespace chimera::config {
-
-// `data.odometry_error.*`: the simulated odometry estimate's errors (data/odometry_error.h has
-// the model). All zero = exact odometry.
-struct OdometryErrorConfig {
-  double scale_std = 0.0;
-  double turn_scale_std = 0.0;
-  double yaw_drift_std = 0.0;
-  double rot_per_rad = 0.0;
-  double rot_per_m = 0.0;
-  double trans_per_m = 0.0;
-  double trans_per_rad = 0.0;
-
-  template <class V>
-  void visit(V& v) {
-    v.field("scale_std", scale_std, "per-episode translation scale error, std (fraction: 0.03 = 3 %)");
-    v.field("turn_scale_std", turn_scale_std, "per-episode turn scale error, std (fraction)");
-    v.field("yaw_drift_std", yaw_drift_std, "per-episode heading drift per metre driven, std (rad/m)");
-    v.field("rot_per_rad", rot_per_rad, "per-step turn noise std per radian turned");
-    v.field("rot_per_m", rot_per_m, "per-step turn noise std per metre driven (rad/m)");
-    v.field("trans_per_m", trans_per_m, "per-step translation noise std per metre driven");
-    v.field("trans_per_rad", trans_per_rad, "per-step translation noise std per radian turned (m/rad)");
-  }
-  void validate(const Validator& c) const {
-    c.require(scale_std >= 0 && scale_std < 0.5, "scale_std", "must be in [0, 0.5)", scale_std);
-    c.require(turn_scale_std >= 0 && turn_scale_std < 0.5, "turn_scale_std", "must be in [0, 0.5)", turn_scale_std);
-    c.non_negative("yaw_drift_std", yaw_drift_std);
-    c.non_negative("rot_per_rad", rot_per_rad);
-    c.non_negative("rot_per_m", rot_per_m);
-    c.non_negative("trans_per_m", trans_per_m);
-    c.non_negative("trans_per_rad", trans_per_rad);
-  }
-};
 
 struct DataConfig {
   std::string train = "datasets/train.h5";  // episode file or directory of shards
@@ -57,7 +26,7 @@ struct DataConfig {
   double forward_m = 0.10;  // test shift: 0.25
   double turn_deg = 5.0;    // test shift: 10
   double odometry_noise = 0.0;  // std of Gaussian noise on odometry translation (m) and angle (rad)
-  OdometryErrorConfig odometry_error;
+  data::OdometryErrorOptions odometry_error;  // data/odometry_error.h; all zero = exact odometry
   int64_t image_size = 112;
   double hfov_deg = 90.0;        // pinhole camera field of view (fx = fy = S/2 / tan(hfov/2))
   double camera_height_m = 1.25;
@@ -112,7 +81,16 @@ struct DataConfig {
     c.positive("forward_m", forward_m);
     c.positive("turn_deg", turn_deg);
     c.non_negative("odometry_noise", odometry_noise);
-    odometry_error.validate(c.section("odometry_error"));
+    const Validator e = c.section("odometry_error");
+    const auto& err = odometry_error;
+    e.require(err.scale_std >= 0 && err.scale_std < 0.5, "scale_std", "must be in [0, 0.5)", err.scale_std);
+    e.require(err.turn_scale_std >= 0 && err.turn_scale_std < 0.5, "turn_scale_std", "must be in [0, 0.5)",
+              err.turn_scale_std);
+    e.non_negative("yaw_drift_std", err.yaw_drift_std);
+    e.non_negative("rot_per_rad", err.rot_per_rad);
+    e.non_negative("rot_per_m", err.rot_per_m);
+    e.non_negative("trans_per_m", err.trans_per_m);
+    e.non_negative("trans_per_rad", err.trans_per_rad);
     c.require(image_size % 14 == 0 && image_size > 0, "image_size", "must be a positive multiple of 14",
               image_size);
     c.non_negative("threads", threads);
