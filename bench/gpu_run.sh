@@ -5,7 +5,9 @@
 # STEP: build | tests | pack (the chimera binary as OUT/chimera.tar.gz, to reuse on the same
 # node) | "bench:<case> [flags...]" (e.g. "bench:student-step --reference --repeats 5") |
 # "repro:<stage>..." (scripts/repro.sh in REPRO_ROOT, default /tmp/chimera-repro; its runs are
-# packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given).
+# packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given) |
+# "ablation:VARIANTS <stage>..." (scripts/teacher_ablation.sh in ABLATION_ROOT, default
+# /tmp/chimera-ablation; each variant packed into OUT/NAME.tar.gz, the eval summaries copied to OUT).
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
 # BUILD_DIR (default /tmp/chimera-gpu) is reused when it already holds a build; a prebuilt
 # binary can be given as CHIMERA_BIN to skip the build; BUILD_TARGET (e.g. "chimera chimera_models_tests") builds only those targets. CTEST_ARGS (e.g. "-R _CUDA") is passed
@@ -67,6 +69,16 @@ for step in "${steps[@]}"; do
       scripts/repro.sh "${words[@]}"
       rc=$?
       scripts/repro.sh pack "$out" ;;
+    ablation:*)
+      read -ra words <<<"${step#ablation:}"
+      export CHIMERA="${CHIMERA_BIN:-$build_dir/chimera}"
+      ablation_root=${ABLATION_ROOT:-/tmp/chimera-ablation}
+      scripts/teacher_ablation.sh "${words[0]}" "$ablation_root" "${words[@]:1}" >>"$out/ablation.log" 2>&1
+      rc=$?
+      scripts/teacher_ablation.sh "${words[0]}" "$ablation_root" pack "$out" >>"$out/ablation.log" 2>&1
+      cp "$ablation_root"/summary-*.md "$out"/ 2>/dev/null
+      grep -h "^## \|LBHT" "$ablation_root"/summary-*.md 2>/dev/null
+      tail -4 "$out/ablation.log" ;;
     *) echo "gpu_run: unknown step $step"; rc=2 ;;
   esac
   summary+=("$(printf '%-28s rc=%-3s %5ss' "$step" "$rc" "$(( $(date +%s) - t0 ))")")
