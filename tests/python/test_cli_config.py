@@ -63,6 +63,12 @@ def test_overrides_apply_in_order(chimera, configs):
         (["model.student=3"], ["model.student", "mapping"]),
         (["distill.segments=60"], ["distill.segments", "distill.min_len"]),
         (["train.length_hold_steps=100"], ["train.length_hold_steps", "train.length_ramp_steps > 0"]),
+        (["optim.lr=.inf"], ["optim.lr", "expected a finite number", ".inf"]),
+        (["data.odometry_error.scale_std=.nan"], ["data.odometry_error.scale_std", "finite number"]),
+        (["train.batch_size=[1]"], ["train.batch_size", "expected an integer, got a list"]),
+        (["--config", "."], [".: is a directory, not a config file"]),
+        (["model.teacher.timestep_index=relative"], ["model.teacher.timestep_index", "absolute|age"]),
+        (["train.odometry_dropout=1"], ["train.odometry_dropout", "[0, 1)"]),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(chimera, tmp_path, args, expected):

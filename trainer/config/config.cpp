@@ -4,6 +4,8 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -50,10 +52,15 @@ std::string where(const std::string& source, const YAML::Node& node) {
   return source + ":" + std::to_string(mark.line + 1);
 }
 
+// "a number", "an integer": the article for a type's name.
+std::string a_type(const char* name) {
+  return std::string(std::string("aeiou").find(name[0]) != std::string::npos ? "an " : "a ") + name;
+}
+
 template <class T>
 T scalar_as(const YAML::Node& node, const std::string& key, const std::string& origin) {
   if (!node.IsScalar()) {
-    throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + ", got a " +
+    throw ConfigError(origin + ": " + key + ": expected " + a_type(TypeName<T>::value) + ", got a " +
                       (node.IsSequence() ? "list" : "mapping"));
   }
   try {
@@ -62,12 +69,16 @@ T scalar_as(const YAML::Node& node, const std::string& key, const std::string& o
     } else if constexpr (std::is_same_v<T, int64_t>) {
       return node.as<int64_t>();
     } else if constexpr (std::is_same_v<T, double>) {
-      return node.as<double>();
+      const double value = node.as<double>();
+      // .inf / .nan are YAML numbers, but no setting means them (an infinite lr trains NaNs).
+      if (!std::isfinite(value))
+        throw ConfigError(origin + ": " + key + ": expected a finite number, got '" + node.Scalar() + "'");
+      return value;
     } else {
       return node.as<std::string>();
     }
   } catch (const YAML::Exception&) {
-    throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + ", got '" +
+    throw ConfigError(origin + ": " + key + ": expected " + a_type(TypeName<T>::value) + ", got '" +
                       node.Scalar() + "'");
   }
 }
@@ -78,7 +89,7 @@ T convert(const YAML::Node& node, const std::string& key, const std::string& ori
     using Item = typename T::value_type;
     if (node.IsNull()) return {};
     if (!node.IsSequence()) {
-      throw ConfigError(origin + ": " + key + ": expected a " + TypeName<T>::value + " like [a, b]");
+      throw ConfigError(origin + ": " + key + ": expected " + a_type(TypeName<T>::value) + " like [a, b]");
     }
     T out;
     for (const YAML::Node& item : node) out.push_back(scalar_as<Item>(item, key, origin));
@@ -273,6 +284,7 @@ void apply_override(Config& config, const std::string& text) {
 Config load_config(const std::string& path, const std::vector<std::string>& overrides) {
   Config config;
   if (!path.empty()) {
+    if (std::filesystem::is_directory(path)) throw ConfigError(path + ": is a directory, not a config file");
     std::ifstream file(path);
     if (!file) throw ConfigError(path + ": cannot open config file");
     YAML::Node root;
