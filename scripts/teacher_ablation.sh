@@ -8,7 +8,8 @@
 # STAGE is a repro.sh stage. Training stages (teacher, history) run for every variant at once;
 # every other stage (data, eval, eval-train-motion, teacher-check, pack DIR) runs variant after
 # variant, so that variants sharing data never simulate the same file at once. pack DIR packs
-# each variant into DIR/NAME.tar.gz (its runs, logs and eval analyses; predictions.h5 left out).
+# each variant into DIR/NAME.tar.gz (its runs, logs and eval analyses; predictions.h5 and a
+# pre-trained encoder's checkpoints left out, its encoder.pt kept).
 # ROOT/NAME/steps.env is written once from ABLATION_STEPS (default 3000) with the curriculum
 # fractions of repro.sh's calibrate (hold 0.3, ramp 0.4): every variant trains the same steps.
 # ROOT/summary.md collects each variant's prior_baseline.md after an eval stage.
@@ -72,7 +73,9 @@ while [ $# -gt 0 ]; do
       shift
       mkdir -p "$out"
       for name in "${names[@]}"; do
-        tar -czf "$out/$name.tar.gz" -C "$root" --exclude='*.h5' --exclude=data "$name" || rc=1
+        # the encoder's own checkpoints stay behind (its encoder.pt travels): a pack must stay < 16 MB
+        tar -czf "$out/$name.tar.gz" -C "$root" --exclude='*.h5' --exclude=data --exclude="$name/encoder/checkpoints" \
+          "$name" || rc=1
       done ;;
     *)
       for name in "${names[@]}"; do repro "$name" "$stage" || rc=1; done
