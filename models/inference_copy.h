@@ -2,11 +2,11 @@
 // A private copy of a student for inference (models/student_step_graph.h): same structure,
 // parameter names and values, on `device` in `dtype` (bf16 on GPU: no per-step weight casts,
 // every weight read once per step at half the bytes), eval mode, with the Kinaema gate's
-// hidden products fused (models/gru_gate.h) and every LayerScale folded into the linear before
+// hidden products fused (models/gru_gate.h), every LayerScale folded into the linear before
 // it (models/transformer_block.h: two kernels fewer per ViT block), and each ViT's positional
-// embedding resized once to its grid (models/vit.h: no bicubic resize per step). The source (fp32 master weights) is untouched;
-// refresh_inference_copy copies its current values in again, in place (a CUDA graph captured
-// on the copy stays valid).
+// embedding resized once to its grid (models/vit.h: no bicubic resize per step). The source
+// (fp32 master weights) is untouched; refresh_inference_copy copies its current values in
+// again, in place (a CUDA graph captured on the copy stays valid).
 //   auto fast = inference_copy(student, torch::kCUDA, torch::kBFloat16);
 #include <torch/torch.h>
 

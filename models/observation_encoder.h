@@ -8,7 +8,7 @@
 // odom_mlp (fc1 7 -> odom_dim, GELU, fc2 odom_dim -> odom_dim), or with odom_linear the single
 // Linear odom_proj (7 -> odom_dim): an embedding linear in u_t, so a step 2.5x the training one
 // is embedded as 2.5x its displacement from the no-motion embedding instead of an MLP's guess.
-// Odometry normalisation (odom_scale_m > 0): the MLP reads u_t in units of one training action,
+// Odometry normalisation (odom_scale_m > 0): the embedding reads u_t in units of one training action,
 //   (t / s_m, (1 − q_w) / (1 − cos(s_θ/2)), q_xyz / sin(s_θ/2)),
 // so a 10 cm step and a 5° turn are unit inputs and the 25 cm / 10° test motion is 2.5 and ~2,
 // not values a few hundredths apart from the training ones.
