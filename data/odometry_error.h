@@ -20,7 +20,6 @@
 
 namespace chimera::data {
 
-
 // odometry (T, 7) float64, yaw-only (the simulator's): modified in place, deterministic in seed.
 void apply_odometry_error(torch::Tensor& odometry, const OdometryErrorOptions& options, uint64_t seed);
 

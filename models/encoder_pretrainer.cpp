@@ -12,9 +12,8 @@ EncoderPretrainerImpl::EncoderPretrainerImpl(ViTOptions vit) {
 }
 
 torch::Tensor EncoderPretrainerImpl::forward(const torch::Tensor& images, const torch::Tensor& mask) {
-  TORCH_CHECK(mask.defined() && mask.dim() == 2 && mask.size(0) == images.size(0),
-              "EncoderPretrainer: mask must be (N=", images.size(0), ", P), got ",
-              mask.defined() ? mask.sizes() : at::IntArrayRef{});
+  // The ViT checks the mask's shape.
+  TORCH_CHECK(mask.defined(), "EncoderPretrainer: a patch mask (N, P) is required");
   return head_(vit_(images, mask));
 }
 

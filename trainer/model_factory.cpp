@@ -200,7 +200,8 @@ models::TeacherModel make_teacher(const config::Config& c, bool load_weights) {
 models::EncoderPretrainer make_encoder_pretrainer(const config::Config& c, bool load_weights) {
   models::EncoderPretrainer m(vit_options(c));
   if (load_weights) load_encoder_weights(c, *m->vit_);
-  if (c.train.activation_checkpointing != "none") m->vit_->set_activation_checkpointing(c.train.recompute_chunk);
+  const models::ActivationCheckpointing recompute = activation_checkpointing(c);
+  if (recompute.encoder) m->vit_->set_activation_checkpointing(recompute.encoder_chunk);
   return m;
 }
 

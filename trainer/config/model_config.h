@@ -39,7 +39,7 @@ struct EncoderConfig {
     v.field("patch_proj_dim", patch_proj_dim, "per-patch projection width of the observation token");
     v.field("odom_dim", odom_dim, "odometry embedding width");
     v.field("odom_scale_m", odom_scale_m,
-            "> 0: the odometry MLP reads translations in this unit (the training step, e.g. 0.10) (0 = raw u_t)");
+            "> 0: the odometry embedding reads translations in this unit (the training step, e.g. 0.10) (0 = raw u_t)");
     v.field("odom_scale_deg", odom_scale_deg, "rotation unit of the normalised odometry (the training turn)");
     v.field("odom_embed", odom_embed, "mlp (the paper's odometry MLP) | linear (one Linear: linear in u_t)");
     v.field("weights", weights, "DINOv2 state dict (torch.save of a plain dict) loaded into every ViT (empty = random init)");
