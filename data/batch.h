@@ -30,6 +30,7 @@ struct Batch {
   std::vector<int64_t> episodes;  // (B) global episode indices
   std::vector<int64_t> starts;    // (B) first episode step of each window
   std::vector<QuerySet> queries;  // one per query step, in increasing step order
+  std::vector<int64_t> segment_ends;  // (N) e_n = queries[n].step + 1 (data/segment_plan.h)
 };
 
 }  // namespace chimera::data

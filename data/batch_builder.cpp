@@ -32,17 +32,9 @@ struct Sample {
 }  // namespace
 
 BatchBuilder::BatchBuilder(std::shared_ptr<EpisodeDataset> dataset, BatchOptions options)
-    : dataset_(std::move(dataset)), options_(options) {
-  TORCH_CHECK(options_.min_len >= 1 && options_.max_len >= options_.min_len, "BatchOptions: need 1 <= min_len <= max_len");
-  TORCH_CHECK(options_.segments >= 1, "BatchOptions: segments must be >= 1");
-}
-
-std::vector<int64_t> BatchBuilder::query_steps(int64_t T) const {
-  std::vector<int64_t> steps;
-  const int64_t N = std::min(options_.segments, T);
-  for (int64_t n = 1; n <= N; ++n) steps.push_back((n * T + N - 1) / N - 1);
-  return steps;
-}
+    : dataset_(std::move(dataset)),
+      options_(options),
+      plan_(options.min_len, options.max_len, options.segments, options.stride) {}
 
 int64_t BatchBuilder::longest_at(int64_t batch_index) const {
   const int64_t ramp = options_.length_ramp_batches;
@@ -67,16 +59,18 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
   }
   // T depends on the batch seed only, everything per sample on (seed, episode):
   // a global batch split over ranks draws exactly what one rank would draw.
-  const int64_t drawn = options_.lengths.empty()
-                            ? rng.uniform_int(options_.min_len, longest_at(batch_index))
-                            : options_.lengths[rng.uniform_int(0, static_cast<int64_t>(options_.lengths.size()) - 1)];
-  const int64_t T = std::clamp<int64_t>(drawn, 1, min_length);
+  const auto& lengths = plan_.lengths();
+  const auto drawable = std::upper_bound(lengths.begin(), lengths.end(), longest_at(batch_index)) - lengths.begin();
+  const int64_t drawn = lengths[rng.uniform_int(0, std::max<int64_t>(drawable, 1) - 1)];
+  const int64_t T = std::min(drawn, min_length);
+  const SegmentDraw segments = plan_.for_length(T);
   std::vector<Rng> sample_rng;
   for (int64_t b = 0; b < B; ++b) sample_rng.emplace_back(mix_seed(seed, static_cast<uint64_t>(episodes[b])));
   const double radius = dataset_->alt_radius_m();
 
   Batch batch;
   batch.length = T;
+  batch.segment_ends = segments.ends;
   // (B, T, S, S, 3) uint8 as stored: normalized on the device (image_norm.h). Each sample's
   // frames are read straight into their slice.
   const int64_t S = samples[0].file->info().image_size;
@@ -100,7 +94,8 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
   batch.odometry = torch::stack(odom);
   batch.poses = torch::stack(poses);
 
-  for (int64_t step : query_steps(T)) {
+  for (int64_t end : segments.ends) {
+    const int64_t step = end - 1;
     std::vector<std::vector<int64_t>> obs(B), alt(B);
     int64_t Q = 0;
     for (int64_t b = 0; b < B; ++b) {

@@ -2,13 +2,14 @@
 // Assembles one Batch from a list of episodes (synchronously; BatchLoader runs
 // it on background threads).
 //
-// Sequence: T ~ U[min_len, max_len], clamped to the shortest episode of the
-// batch; each sample's window start ~ U[0, length − T] (0 if !random_window).
-// Length curriculum (length_ramp_batches = R > 0): batch k draws T ~ U[min_len, m_k], short
+// Sequence: T drawn by the segment plan (data/segment_plan.h: T ~ U over the multiples of
+// `stride` in [min_len, max_len]; stride 1 = any integer), clamped to the shortest episode of
+// the batch; each sample's window start ~ U[0, length − T] (0 if !random_window).
+// Length curriculum (length_ramp_batches = R > 0): batch k draws T <= m_k, short
 // sequences first: m_k = min_len for the first H = length_hold_batches batches, then
 // m_k = min_len + ceil((max_len − min_len)·min(1, (k + 1 − H)/R)).
-// Query steps: with `segments` = N, the ends e_n = ceil(n·T/N) − 1, n = 1..N
-// (N = 1: the end of the sequence, the teacher's case).
+// Query steps: the plan's segment ends minus one, e_n − 1 (N = `segments`; N = 1: the end of
+// the sequence, the teacher's case); Batch::segment_ends holds the e_n.
 // Queries at step s, for a window starting at episode step w:
 //   observed: window frames 0..s, `observed_queries` of them drawn without
 //             replacement (−1 = all s+1);
@@ -28,15 +29,16 @@
 
 #include "data/batch.h"
 #include "data/episode_dataset.h"
+#include "data/segment_plan.h"
 
 namespace chimera::data {
 
 struct BatchOptions {
   int64_t min_len = 50, max_len = 200;
-  std::vector<int64_t> lengths;  // if not empty, T is drawn uniformly from these instead (a segment plan)
-  int64_t length_ramp_batches = 0;  // > 0: the curriculum above (with min_len/max_len, not lengths)
+  int64_t length_ramp_batches = 0;  // > 0: the curriculum above
   int64_t length_hold_batches = 0;  // the curriculum's batches at T = min_len before its ramp
   int64_t segments = 1;
+  int64_t stride = 1;  // T and every segment end on this grid (the teacher-target cache's cache.stride)
   int64_t observed_queries = -1;
   int64_t alt_queries = -1;
   bool random_window = true;
@@ -54,12 +56,12 @@ class BatchBuilder {
   // The longest T batch `batch_index` may draw (max_len without a curriculum).
   int64_t longest_at(int64_t batch_index) const;
   const BatchOptions& options() const { return options_; }
-  // The query steps for a sequence of length T.
-  std::vector<int64_t> query_steps(int64_t T) const;
+  const SegmentPlan& plan() const { return plan_; }
 
  private:
   std::shared_ptr<EpisodeDataset> dataset_;
   BatchOptions options_;
+  SegmentPlan plan_;
 };
 
 }  // namespace chimera::data

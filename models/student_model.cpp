@@ -20,7 +20,7 @@ StudentModelImpl::StudentModelImpl(const StudentModelOptions& o) : options(o) {
   obs_encoder_ = register_module("obs_encoder", ObservationEncoder(o.obs));
   memory_ = register_module("memory", make_student_memory(options.memory));
   decoder_ = register_module("decoder", PoseDecoder(o.decoder));
-  if (o.distill_dim > 0 && shape.slots > 0 && shape.slot_dim != o.distill_dim) {
+  if (o.distill_dim > 0 && shape.slots > 0 && (shape.slot_dim != o.distill_dim || o.distill_map_always)) {
     distill_map_ = register_module("distill_map", make_linear(shape.slot_dim, o.distill_dim));
   }
 }

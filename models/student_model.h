@@ -30,9 +30,13 @@ struct StudentModelOptions {
   // (obs_patches, obs_patch_dim, obs_odom_dim) are set from decoder.dim and obs here.
   StudentMemoryOptions memory;
   PoseDecoderOptions decoder;  // decoder.memory_dim must equal the memory's token width
-  // > 0 and different from the memory's slot width: distill_memory maps every slot through a
-  // learned Linear(slot_dim -> distill_dim) ("distill_map"); 0 = no map (slots used as they are).
+  // > 0 and different from the memory's slot width (or distill_map_always): distill_memory maps
+  // every slot through a learned Linear(slot_dim -> distill_dim) ("distill_map"); 0 = no map
+  // (slots used as they are).
   int64_t distill_dim = 0;
+  // The map even at equal widths: Kinaema's slots lie in (-1, 1) (a gated mix of tanh outputs),
+  // the teacher's bottleneck (a LayerNorm output) partly outside; the map lets L_dist reach zero.
+  bool distill_map_always = false;
 };
 
 class StudentModelImpl : public torch::nn::Module {

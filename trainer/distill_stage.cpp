@@ -14,7 +14,6 @@
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
 #include "trainer/sample_rng.h"
-#include "trainer/segment_plan.h"
 #include "trainer/teacher_targets.h"
 #include "trainer/training_session.h"
 
@@ -31,6 +30,19 @@ std::vector<int64_t> detach_points(const std::vector<int64_t>& ends, int64_t bpt
   return points;
 }
 
+// The factor on each segment end's local mean L_RPE (models::rpe_loss): `mean` makes it the
+// mean over the global batch's valid queries; `sum` the paper's sum over each sample's queries,
+// averaged over the batch as L_dist is (equal batches on every rank).
+std::vector<double> rpe_segment_scales(const std::string& reduction, const data::Batch& batch,
+                                       launch::Communicator& comm) {
+  std::vector<torch::Tensor> valid;
+  for (const auto& q : batch.queries) valid.push_back(q.valid);
+  if (reduction == "mean") return global_mean_scales(valid, comm);
+  std::vector<double> scales;
+  for (const auto& v : valid) scales.push_back(v.sum().item<double>() / static_cast<double>(v.size(0)));
+  return scales;
+}
+
 }  // namespace
 
 bool graph_rollout_enabled(const config::Config& config, const torch::Device& device) {
@@ -43,12 +55,6 @@ std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Con
                                                                const torch::Device& device) {
   if (!graph_rollout_enabled(config, device)) return nullptr;
   return std::make_shared<models::TrainingRollout>(student, device, config.train.bf16);
-}
-
-std::vector<int64_t> segment_ends(const data::Batch& batch) {
-  std::vector<int64_t> ends;
-  for (const auto& q : batch.queries) ends.push_back(q.step + 1);
-  return ends;
 }
 
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
@@ -69,9 +75,8 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   size_t next_end = 0;
   int64_t piece_start = 0;
   const auto points = detach_points(ends, config.distill.bptt);
-  std::vector<torch::Tensor> valid;
-  for (const auto& q : batch.queries) valid.push_back(q.valid);
-  const auto rpe_scales = global_mean_scales(valid, *ctx.comm);  // before the rollout: no collective inside it
+  // Before the rollout: no collective inside it.
+  const auto rpe_scales = rpe_segment_scales(config.distill.rpe_reduction, batch, *ctx.comm);
   for (size_t p = 0; p < points.size(); ++p) {
     const int64_t piece_end = points[p];
     AutocastGuard autocast(device, config.train.bf16);
@@ -151,13 +156,11 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   prepare_run_dir(config, run_dir, options.print_config);
 
   const data::SamplerState start = resume_with_sampler(session);
-  const SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
-                         config.cache.stride);
   data::BatchOptions batch_options;
   batch_options.min_len = config.distill.min_len;
   batch_options.max_len = config.distill.max_len;
-  for (int64_t length : plan.segment_lengths()) batch_options.lengths.push_back(length * plan.segments());
   batch_options.segments = config.distill.segments;
+  batch_options.stride = config.cache.stride;  // the plan the cache was built for (data/segment_plan.h)
   batch_options.observed_queries = config.distill.queries > 0 ? config.distill.queries / 2 : -1;
   batch_options.alt_queries = config.distill.queries > 0 ? config.distill.queries - config.distill.queries / 2 : -1;
   batch_options.random_window = false;  // prefixes from the episode start, as the teacher (and its cache) sees them
@@ -177,7 +180,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
     ahead_state = loader.state();
     ahead = loader.next();
     ahead_wait = loader.last_data_wait_seconds();
-    if (teacher) teacher->prefetch(*ahead, segment_ends(*ahead));
+    if (teacher) teacher->prefetch(*ahead, ahead->segment_ends);
   };
   const auto outcome = session.run(
       [&](int64_t step) {
@@ -188,7 +191,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
         }
         const data::Batch batch = std::move(*ahead);
         ahead.reset();
-        const std::vector<int64_t> ends = segment_ends(batch);
+        const std::vector<int64_t>& ends = batch.segment_ends;
         const torch::Tensor targets = teacher ? teacher->targets(batch, ends, device) : torch::Tensor();
         if (step + 1 < session.budget().total_steps) {
           fetch_ahead();  // the next batch's frames (loader threads) and targets (cache thread) load meanwhile

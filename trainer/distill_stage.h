@@ -51,7 +51,4 @@ std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Con
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
                         const torch::Tensor& targets);
 
-// The segment ends of a batch (its query steps + 1).
-std::vector<int64_t> segment_ends(const data::Batch& batch);
-
 }  // namespace chimera::trainer

@@ -90,8 +90,12 @@ models::StudentModelOptions student_options(const config::Config& c) {
   o.memory = student_memory_options(c);
   const models::StudentMemoryShape shape = models::student_memory_shape(o.memory);
   o.decoder = pose_decoder_options(c, shape.token_dim, /*mask_token=*/false);
-  // The distillation map exists only when L_dist is on and the slots need a width change.
-  if (c.distill.weight > 0 && student_distillable(c)) o.distill_dim = c.model.teacher.dim;
+  // The distillation map exists only when L_dist is on, and then when the slots need a width
+  // change or distill.memory_map asks for it.
+  if (c.distill.weight > 0 && student_distillable(c)) {
+    o.distill_dim = c.model.teacher.dim;
+    o.distill_map_always = c.distill.memory_map == "linear";
+  }
   return o;
 }
 

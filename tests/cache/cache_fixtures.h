@@ -14,7 +14,7 @@
 #include "checkpoints/sha256.h"
 #include "trainer/cache/cache_manifest.h"
 #include "trainer/cache/shard_writer.h"
-#include "trainer/segment_plan.h"
+#include "data/segment_plan.h"
 
 namespace chimera::trainer::cache::testing {
 
@@ -45,7 +45,7 @@ inline torch::Tensor pattern_target(int64_t episode, int64_t end, int64_t slots,
 struct FakeCache {
   int64_t episodes = 6;
   std::vector<int64_t> lengths;  // per episode (default: 24 each)
-  SegmentPlan plan{8, 24, 4, 2};
+  data::SegmentPlan plan{8, 24, 4, 2};
   TargetDtype dtype = TargetDtype::kFloat32;
   int64_t slots = 4, dim = 8;
   int64_t world = 2;

@@ -8,7 +8,7 @@
 #include "trainer/cache/prefix_targets.h"
 #include "trainer/config/config.h"
 #include "trainer/model_factory.h"
-#include "trainer/segment_plan.h"
+#include "data/segment_plan.h"
 #include "trainer/teacher_targets.h"
 
 namespace chimera::trainer::cache {
@@ -43,13 +43,13 @@ class PrefixTargets : public ::testing::Test {
 
 TEST_F(PrefixTargets, EachTargetEqualsAFreshForwardOverItsPrefix) {
   torch::NoGradGuard no_grad;
-  const SegmentPlan plan(config_.distill.min_len, config_.distill.max_len, config_.distill.segments,
+  const data::SegmentPlan plan(config_.distill.min_len, config_.distill.max_len, config_.distill.segments,
                          config_.cache.stride);
   const auto ends = plan.ends_for_length(40);
-  ASSERT_EQ(ends, (std::vector<int64_t>{2, 4, 6, 8, 12, 16, 18, 24}));
+  ASSERT_EQ(ends, (std::vector<int64_t>{2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24}));
   const auto ep = random_episode(40, config_.data.image_size, 1);
   const auto cached = episode_prefix_targets(teacher_, ep.images, ep.odometry, ends, 3, torch::kCPU, false);
-  ASSERT_EQ(cached.sizes(), (std::vector<int64_t>{8, config_.model.teacher.tokens, config_.model.teacher.dim}));
+  ASSERT_EQ(cached.sizes(), (std::vector<int64_t>{12, config_.model.teacher.tokens, config_.model.teacher.dim}));
   for (size_t k = 0; k < ends.size(); ++k) {
     const int64_t e = ends[k];
     const auto obs = teacher_->encode_frames(ep.images.narrow(0, 0, e).unsqueeze(0), ep.odometry.narrow(0, 0, e).unsqueeze(0));

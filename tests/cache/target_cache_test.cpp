@@ -28,7 +28,7 @@ TEST(CacheManifest, RoundTripsThroughYaml) {
   EXPECT_EQ(read.to_yaml(), written.to_yaml());
   EXPECT_EQ(read.identity.dtype, TargetDtype::kBFloat16);
   EXPECT_EQ(read.shards.size(), 2u);
-  EXPECT_EQ(read.total_targets, 6 * 8);  // ends of a 24-frame episode: 2 4 6 8 12 16 18 24
+  EXPECT_EQ(read.total_targets, 6 * 12);  // ends of a 24-frame episode: 2, 4, ..., 24
 }
 
 TEST(CacheManifest, MalformedManifestsNameTheKey) {
@@ -77,20 +77,20 @@ TEST(TargetCache, ReadsAnyEpisodesAndEndsAcrossShards) {
       EXPECT_TRUE(torch::equal(t[n][b], testing::pattern_target(episodes[b], ends[n], 4, 8)));
   EXPECT_EQ(cache.stats().hits, 12);
   EXPECT_EQ(cache.stats().bytes, 12 * 4 * 8 * 4);
-  EXPECT_EQ(cache.ends_of(2), (std::vector<int64_t>{2, 4, 6, 8, 12, 16, 18, 24}));
+  EXPECT_EQ(cache.ends_of(2), (std::vector<int64_t>{2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24}));
 }
 
 TEST(TargetCache, AMissingEndIsAnErrorNamingIt) {
   TempDir tmp;
   FakeCache fake;
-  fake.lengths = {24, 24, 12, 24, 24, 24};  // episode 2 only has the ends of a 12-frame plan draw
+  fake.lengths = {24, 24, 12, 24, 24, 24};  // episode 2 only has the ends of draws up to 12 frames
   fake.write(tmp.path());
   TargetCache cache(tmp.path());
   try {
     cache.read({0, 2}, {6, 12, 18, 24});
     FAIL() << "a missing target was substituted";
   } catch (const CacheError& e) {
-    EXPECT_TRUE(contains(e.what(), "no target for episode 2 at end 12")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "no target for episode 2 at end 18")) << e.what();
   }
   EXPECT_EQ(cache.stats().misses, 1);
 }
@@ -167,7 +167,7 @@ TEST_F(Verify, AcceptsAnIntactCache) {
   const auto report = verify_cache(tmp_.path());
   EXPECT_TRUE(report.ok()) << (report.problems.empty() ? "" : report.problems[0]);
   EXPECT_EQ(report.shards, 2);
-  EXPECT_EQ(report.targets, 48);
+  EXPECT_EQ(report.targets, 72);  // 6 episodes x 12 ends
   EXPECT_EQ(report.episodes, 6);
 }
 

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <set>
 #include <thread>
 
 #include "data/batch_loader.h"
@@ -161,6 +162,28 @@ TEST_F(BatchTest, ShapesAndGroundTruth) {
   EXPECT_EQ(q.images.size(1), c.length);
   EXPECT_LT(q.translation[0][c.length - 1].abs().max().item<float>(), 1e-6);
   EXPECT_TRUE(torch::allclose(q.rotation[0][c.length - 1], torch::eye(3), 1e-5, 1e-5));
+}
+
+// The batch's segment ends are the plan's for its T, and its query steps the ends minus one.
+TEST_F(BatchTest, SegmentEndsAndQueryStepsFollowTheSegmentPlan) {
+  BatchOptions bo;
+  bo.min_len = 10;
+  bo.max_len = 24;
+  bo.segments = 4;
+  bo.stride = 2;
+  bo.observed_queries = 1;
+  bo.alt_queries = 1;
+  const BatchBuilder builder(dataset_, bo);
+  std::set<int64_t> seen;
+  for (uint64_t seed = 0; seed < 12; ++seed) {
+    const Batch b = builder.build({0, 1}, seed);
+    EXPECT_EQ(b.length % 2, 0);
+    seen.insert(b.length);
+    EXPECT_EQ(b.segment_ends, builder.plan().for_length(b.length).ends);
+    ASSERT_EQ(b.queries.size(), 4u);
+    for (size_t n = 0; n < 4; ++n) EXPECT_EQ(b.queries[n].step, b.segment_ends[n] - 1);
+  }
+  EXPECT_GT(seen.size(), 2u);  // lengths vary from batch to batch
 }
 
 TEST_F(BatchTest, AlternativeQueriesWereSeenByTheirStep) {

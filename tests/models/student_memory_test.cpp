@@ -394,6 +394,16 @@ TEST(StudentModel, DistillMemoryBySlots) {
   EXPECT_FALSE(ks->distill_map_);
   auto km = ks->init_memory(2);
   EXPECT_TRUE(torch::equal(ks->distill_memory(km), km));
+  // ... unless the map is asked for: then slot by slot through one Linear.
+  k.distill_map_always = true;
+  StudentModel km_map(k);
+  ASSERT_TRUE(km_map->distill_map_);
+  const auto slots = torch::rand({2, k.memory.slots, k.memory.dim}) * 2 - 1;
+  const auto mapped = km_map->distill_memory(slots);
+  EXPECT_EQ(mapped.sizes(), slots.sizes());
+  const int64_t last = k.memory.slots - 1;
+  EXPECT_TRUE(torch::allclose(mapped[1][last], km_map->distill_map_(slots[1][last].unsqueeze(0))[0], 1e-6, 1e-6));
+  EXPECT_FALSE(torch::allclose(mapped, slots));
   // Flat states have no slots.
   for (const char* kind : {"gru", "lru", "xlstm"}) {
     StudentModel f(testing::tiny_student_options(kind));

@@ -93,12 +93,13 @@ def test_h5py_reads_the_shards_and_the_manifest_lists_them(work):
     assert "stride: 2" in manifest and "segments: 4" in manifest
     with h5py.File(work / "runs/cache" / SHARD1, "r") as f:
         targets, index, episodes = f["targets"], f["index"][()], f["episodes"][()]
-        # 8 episodes of >= 24 frames, plan min 8 max 24 N 4 stride 2: ends 2 4 6 8 12 16 18 24 each.
-        assert targets.shape == (64, 4, 64) and targets.dtype == np.float32
+        # 8 episodes of >= 24 frames, plan min 8 max 24 N 4 stride 2 (T = 8, 10, ..., 24 in segments
+        # as equal as the stride allows): ends 2, 4, ..., 24 each, 12 per episode.
+        assert targets.shape == (96, 4, 64) and targets.dtype == np.float32
         assert targets.chunks == (1, 4, 64)
         assert targets.attrs["chimera_dtype"] == "float32"
-        assert index.shape == (64, 2)
-        assert [tuple(r) for r in index[:8]] == [(0, e) for e in (2, 4, 6, 8, 12, 16, 18, 24)]
+        assert index.shape == (96, 2)
+        assert [tuple(r) for r in index[:12]] == [(0, e) for e in range(2, 25, 2)]
         assert sorted(map(tuple, index)) == [tuple(r) for r in index]
         assert episodes[:, 0].tolist() == list(range(8)) and (episodes[:, 1] >= 24).all()
         assert np.isfinite(targets[()]).all()
@@ -129,8 +130,9 @@ def test_killed_build_resumes_without_recomputing_and_ends_identical(work):
 
     resumed = build(work, out, "cache.commit_episodes=1")
     k = len(committed)
-    assert f"{k} of 8 chunks ({8 * k} targets) already committed, not recomputed" in resumed.stdout, resumed.stdout
-    assert f"{8 * (8 - k)} computed now" in resumed.stdout, resumed.stdout
+    # 12 targets per episode (test_h5py_reads_the_shards_and_the_manifest_lists_them)
+    assert f"{k} of 8 chunks ({12 * k} targets) already committed, not recomputed" in resumed.stdout, resumed.stdout
+    assert f"{12 * (8 - k)} computed now" in resumed.stdout, resumed.stdout
     assert (out / SHARD1).read_bytes() == (work / "runs/cache" / SHARD1).read_bytes()
     assert not (out / ".build").exists()
     # Running it again is a no-op.
@@ -171,7 +173,7 @@ def test_two_ranks_write_shards_whose_union_is_the_one_rank_cache(work):
 
 def test_cache_verify_names_a_flipped_byte_a_truncated_and_a_missing_shard(work):
     ok = chimera(work, "cache", "verify", "runs/cache")
-    assert ok.stdout.startswith("ok: runs/cache: 1 shard(s), 8 episodes, 64 targets")
+    assert ok.stdout.startswith("ok: runs/cache: 1 shard(s), 8 episodes, 96 targets")
     bad = work / "runs/cache-bad"
     shutil.copytree(work / "runs/cache", bad)
     shard = bad / SHARD1

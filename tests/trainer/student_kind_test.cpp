@@ -65,6 +65,10 @@ TEST(StudentKind, DistillationRuleAtPaperSizes) {
   EXPECT_EQ(student_options(with_kind("ema")).distill_dim, 3072);
   EXPECT_EQ(student_options(with_kind("ema", {"distill.weight=0"})).distill_dim, 0);
   EXPECT_EQ(student_options(with_kind("gru")).distill_dim, 0);
+  // distill.memory_map=linear: a map for Kinaema too, never without L_dist.
+  EXPECT_FALSE(student_options(with_kind("kinaema")).distill_map_always);
+  EXPECT_TRUE(student_options(with_kind("kinaema", {"distill.memory_map=linear"})).distill_map_always);
+  EXPECT_EQ(student_options(with_kind("kinaema", {"distill.memory_map=linear", "distill.weight=0"})).distill_dim, 0);
 }
 
 TEST(StudentKind, DisplayNames) {

@@ -36,7 +36,7 @@
 #include "trainer/distill_stage.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
-#include "trainer/segment_plan.h"
+#include "data/segment_plan.h"
 #include "trainer/teacher_targets.h"
 
 namespace chimera::bench {
@@ -68,12 +68,13 @@ data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& en
     q.frame_index = torch::full({B, Q}, -1, torch::kInt64);
     batch.queries.push_back(std::move(q));
   }
+  batch.segment_ends = ends;
   return batch;
 }
 
 // A one-shard cache of random targets for episodes 0..B-1 at `ends` (no identity: opened unchecked).
 void write_random_cache(const fs::path& dir, int64_t B, const std::vector<int64_t>& ends, int64_t slots, int64_t dim,
-                        trainer::cache::TargetDtype dtype, int64_t compression, const trainer::SegmentPlan& plan) {
+                        trainer::cache::TargetDtype dtype, int64_t compression, const data::SegmentPlan& plan) {
   using namespace trainer::cache;
   fs::create_directories(dir);
   TargetRows rows;
@@ -117,9 +118,9 @@ void bench_cache(const BenchArgs& args, Report& report) {
   const config::Config& config = args.config;
   const torch::Device device = bench_device(args);
   const bool bf16 = uses_bf16(args, device);
-  const trainer::SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
+  const data::SegmentPlan plan(config.distill.min_len, config.distill.max_len, config.distill.segments,
                                   config.cache.stride);
-  const auto draw = plan.with_segment_length(plan.segment_lengths().back());
+  const auto draw = plan.for_length(plan.lengths().back());
   const int64_t T = draw.length, S = config.data.image_size;
   const int64_t B = config.train.batch_size;
   const int64_t Q = config.distill.queries > 0 ? config.distill.queries : 16;

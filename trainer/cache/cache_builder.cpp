@@ -74,7 +74,7 @@ struct Chunk {
   bool committed = false;
 };
 
-TargetRows compute_chunk(models::TeacherModel& teacher, data::EpisodeDataset& dataset, const SegmentPlan& plan,
+TargetRows compute_chunk(models::TeacherModel& teacher, data::EpisodeDataset& dataset, const data::SegmentPlan& plan,
                          const std::vector<int64_t>& episodes, const CacheIdentity& id, const config::Config& config,
                          const torch::Device& device) {
   TargetRows rows;
@@ -159,7 +159,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
   }
   const TeacherIdentity teacher_id = teacher_identity(live.checkpoint_dir());
   const CacheIdentity id = wanted_identity(config, *dataset, teacher_id);
-  const SegmentPlan plan = id.plan.plan();
+  const data::SegmentPlan plan = id.plan.plan();
   const fs::path out = config.cache.out;
 
   // A complete cache at cache.out: done if it is this one, refused otherwise.

@@ -75,7 +75,7 @@ CacheIdentity wanted_identity(const config::Config& config, data::EpisodeDataset
   id.data_sha256 = data_set_sha256(dataset);
   id.episodes = dataset.num_episodes();
   id.plan = PlanRecord::of(
-      SegmentPlan(config.distill.min_len, config.distill.max_len, config.distill.segments, config.cache.stride));
+      data::SegmentPlan(config.distill.min_len, config.distill.max_len, config.distill.segments, config.cache.stride));
   id.dtype = parse_dtype(config.cache.dtype);
   id.slots = config.model.teacher.tokens;  // B~ is the teacher's bottleneck, whatever the student
   id.dim = config.model.teacher.dim;

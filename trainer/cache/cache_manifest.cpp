@@ -33,7 +33,7 @@ YAML::Node section(const YAML::Node& node, const char* key, const std::string& w
 
 }  // namespace
 
-PlanRecord PlanRecord::of(const SegmentPlan& plan) {
+PlanRecord PlanRecord::of(const data::SegmentPlan& plan) {
   return PlanRecord{plan.segments(), plan.stride(), plan.min_len(), plan.max_len()};
 }
 

@@ -10,18 +10,19 @@
 #include <vector>
 
 #include "trainer/cache/target_dtype.h"
-#include "trainer/segment_plan.h"
+#include "data/segment_plan.h"
 
 namespace chimera::trainer::cache {
 
 inline constexpr const char* kManifestFile = "manifest.yaml";
 inline constexpr const char* kFormatName = "chimera-teacher-cache";
-inline constexpr int64_t kFormatVersion = 1;
+// 2: segment ends as equal as the stride allows, T any multiple of it (data/segment_plan.h).
+inline constexpr int64_t kFormatVersion = 2;
 
 struct PlanRecord {
   int64_t segments = 0, stride = 0, min_len = 0, max_len = 0;
-  static PlanRecord of(const SegmentPlan& plan);
-  SegmentPlan plan() const { return SegmentPlan(min_len, max_len, segments, stride); }
+  static PlanRecord of(const data::SegmentPlan& plan);
+  data::SegmentPlan plan() const { return data::SegmentPlan(min_len, max_len, segments, stride); }
   std::string describe() const { return plan().describe(); }
   bool operator==(const PlanRecord& o) const {
     return segments == o.segments && stride == o.stride && min_len == o.min_len && max_len == o.max_len;

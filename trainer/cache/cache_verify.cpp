@@ -16,7 +16,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-void check_shard(const fs::path& path, const ShardEntry& entry, const CacheManifest& manifest, const SegmentPlan& plan,
+void check_shard(const fs::path& path, const ShardEntry& entry, const CacheManifest& manifest, const data::SegmentPlan& plan,
                  std::vector<int64_t>& seen, VerifyReport& report) {
   const std::string where = path.string();
   auto problem = [&](const std::string& what) { report.problems.push_back(where + ": " + what); };
@@ -91,7 +91,7 @@ VerifyReport verify_cache(const fs::path& dir) {
     report.problems.push_back(e.what());
     return report;
   }
-  const SegmentPlan plan = manifest.identity.plan.plan();
+  const data::SegmentPlan plan = manifest.identity.plan.plan();
   std::vector<int64_t> seen;
   std::set<std::string> listed;
   for (const auto& entry : manifest.shards) {

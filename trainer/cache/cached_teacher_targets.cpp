@@ -33,7 +33,7 @@ CachedTeacherTargets::CachedTeacherTargets(const config::Config& config, data::E
   }
   cache_ = std::make_unique<TargetCache>(dir);
   // Every end the distiller's plan can ask for must be cached.
-  const SegmentPlan plan = wanted.plan.plan();
+  const data::SegmentPlan plan = wanted.plan.plan();
   for (int64_t episode = 0; episode < wanted.episodes; ++episode) {
     for (int64_t end : plan.ends_for_length(dataset.episode_length(episode))) {
       if (!cache_->find(episode, end)) {

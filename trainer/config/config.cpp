@@ -1,6 +1,8 @@
 #include "trainer/config/config.h"
 #include "trainer/config/config_diff.h"
 
+#include "data/segment_plan.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -381,13 +383,18 @@ void Config::validate() const {
                                   "must be 0 or <= distill.max_len", distill.bptt);
   root.section("optim").require(optim.warmup_epochs < static_cast<double>(train.epochs), "warmup_epochs",
                                 "must be < train.epochs", optim.warmup_epochs);
-  // The segment plan (trainer/segment_plan.h) needs one segment length on the
-  // stride grid between ceil(min_len / N) and max_len / N.
-  const int64_t shortest = (distill.min_len + distill.segments - 1) / distill.segments;
-  const int64_t first_on_grid = (shortest + cache.stride - 1) / cache.stride * cache.stride;
-  root.section("cache").require(first_on_grid <= distill.max_len / distill.segments, "stride",
-                                "leaves no segment length between ceil(distill.min_len / distill.segments) and "
-                                "distill.max_len / distill.segments",
+  // The segment plan (data/segment_plan.h) decides which settings leave a sequence length.
+  const bool plan_inputs_valid = cache.stride > 0 && distill.segments > 0 && distill.min_len > 0 &&
+                                 distill.max_len >= distill.min_len;
+  bool plan_has_lengths = true;
+  try {
+    if (plan_inputs_valid) data::SegmentPlan(distill.min_len, distill.max_len, distill.segments, cache.stride);
+  } catch (const std::invalid_argument&) {
+    plan_has_lengths = false;
+  }
+  root.section("cache").require(plan_has_lengths, "stride",
+                                "leaves no sequence length in [distill.min_len, distill.max_len] that is a multiple "
+                                "of it with at least one stride per segment (distill.segments)",
                                 cache.stride);
 }
 

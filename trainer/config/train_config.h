@@ -126,6 +126,14 @@ struct DistillConfig {
   double weight = 0.001;  // lambda
   int64_t bptt = 0;  // detach memory every bptt steps; 0 = segment length
   int64_t queries = 0;  // queries per segment; 0 = all 2 e_n (observed + alternative)
+  // What L_dist compares with B̃: `auto` = the memory slots (through a learned Linear only when
+  // their width differs from the teacher's), `linear` = always through a learned Linear (paper
+  // §3: "a linear layer on M_t could be added"), so slots in (-1, 1) can meet any target range.
+  std::string memory_map = "auto";
+  // L_RPE of a segment end: `mean` over its queries, or `sum` over them (the paper's Σ_i), either
+  // way a mean over the batch. With `sum`, λ balances the two terms as the paper's λ does when
+  // both sum: λ_paper x 61 440 / (tokens x dim) per value of L_dist (docs/DESIGN.md §5).
+  std::string rpe_reduction = "mean";
   std::string teacher = "cache";  // cache | live
   std::string teacher_checkpoint = "";
   std::string cache = "";
@@ -140,6 +148,8 @@ struct DistillConfig {
     v.field("weight", weight, "lambda of L_dist (0 = Kinaema baseline)");
     v.field("bptt", bptt, "detach memory every bptt steps (0 = segment length)");
     v.field("queries", queries, "queries per segment (0 = all observed + alternative)");
+    v.field("memory_map", memory_map, "auto|linear: slots as they are (mapped only on a width change) or a learned Linear");
+    v.field("rpe_reduction", rpe_reduction, "mean|sum: L_RPE per segment end over its queries (sum = the paper's)");
     v.field("teacher", teacher, "cache|live: where the targets come from");
     v.field("teacher_checkpoint", teacher_checkpoint, "frozen teacher checkpoint");
     v.field("cache", cache, "teacher-target cache directory (empty = cache.out)");
@@ -155,6 +165,8 @@ struct DistillConfig {
     c.non_negative("bptt", bptt);
     c.non_negative("queries", queries);
     c.one_of("teacher", teacher, {"cache", "live"});
+    c.one_of("memory_map", memory_map, {"auto", "linear"});
+    c.one_of("rpe_reduction", rpe_reduction, {"mean", "sum"});
     c.positive("epochs", epochs);
   }
 };

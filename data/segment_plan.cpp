@@ -1,0 +1,53 @@
+#include "data/segment_plan.h"
+
+#include <algorithm>
+#include <set>
+#include <stdexcept>
+
+namespace chimera::data {
+
+SegmentPlan::SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride)
+    : min_len_(min_len), max_len_(max_len), segments_(segments), stride_(stride) {
+  if (segments <= 0 || stride <= 0 || min_len <= 0 || max_len < min_len) {
+    throw std::invalid_argument("segment plan: need 0 < min_len <= max_len, segments > 0, stride > 0");
+  }
+  // The shortest T must hold one stride per segment, or two ends would coincide.
+  const int64_t first = std::max((min_len + stride - 1) / stride, segments) * stride;
+  for (int64_t T = first; T <= max_len; T += stride) lengths_.push_back(T);
+  if (lengths_.empty()) {
+    throw std::invalid_argument("segment plan: no sequence length between distill.min_len=" + std::to_string(min_len) +
+                                " and distill.max_len=" + std::to_string(max_len) + " is a multiple of cache.stride=" +
+                                std::to_string(stride) + " with at least one stride in each of the " +
+                                std::to_string(segments) + " segments");
+  }
+}
+
+SegmentDraw SegmentPlan::for_length(int64_t T) const {
+  if (T < segments_) {
+    throw std::invalid_argument("segment plan: a sequence of " + std::to_string(T) + " frames cannot hold " +
+                                std::to_string(segments_) + " segments");
+  }
+  // Off the stride grid (a clamped T): the ends of the grid part, then T itself.
+  const int64_t s = T / stride_ >= segments_ ? stride_ : 1, k = T / s;
+  SegmentDraw draw;
+  draw.length = T;
+  for (int64_t n = 1; n < segments_; ++n) draw.ends.push_back(s * ((n * k + segments_ - 1) / segments_));
+  draw.ends.push_back(T);
+  return draw;
+}
+
+std::vector<int64_t> SegmentPlan::ends_for_length(int64_t episode_length) const {
+  std::set<int64_t> ends;
+  for (int64_t T : lengths_) {
+    if (T > episode_length) break;
+    for (int64_t end : for_length(T).ends) ends.insert(end);
+  }
+  return {ends.begin(), ends.end()};
+}
+
+std::string SegmentPlan::describe() const {
+  return "segments=" + std::to_string(segments_) + " stride=" + std::to_string(stride_) +
+         " min_len=" + std::to_string(min_len_) + " max_len=" + std::to_string(max_len_);
+}
+
+}  // namespace chimera::data

@@ -1,0 +1,58 @@
+// One distillation step's L_RPE under distill.rpe_reduction (trainer/distill_stage.h).
+#include <gtest/gtest.h>
+
+#include "launch/local_communicator.h"
+#include "trainer/config/config.h"
+#include "trainer/distill_stage.h"
+#include "trainer/model_factory.h"
+
+namespace chimera::trainer {
+namespace {
+
+// B = 2 samples, one segment of T frames, Q = 4 query slots: sample 0 has 4 valid queries,
+// sample 1 has 2 (the rest padding).
+data::Batch batch_with_padding(int64_t T, int64_t S) {
+  torch::manual_seed(3);
+  const int64_t B = 2, Q = 4;
+  data::Batch batch;
+  batch.length = T;
+  batch.rgb = torch::randint(0, 256, {B, T, S, S, 3}, torch::kUInt8);
+  batch.odometry = torch::zeros({B, T, 7});
+  batch.odometry.select(2, 3).fill_(1.0);
+  batch.poses = batch.odometry.clone();
+  batch.episodes = {0, 1};
+  batch.starts = {0, 0};
+  data::QuerySet q;
+  q.step = T - 1;
+  q.images = torch::randint(0, 256, {B, Q, S, S, 3}, torch::kUInt8);
+  q.translation = torch::randn({B, Q, 3});
+  q.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
+  q.is_alt = torch::zeros({B, Q}, torch::kBool);
+  q.valid = torch::ones({B, Q}, torch::kBool);
+  q.valid[1].narrow(0, 2, 2).fill_(false);
+  q.frame_index = torch::full({B, Q}, -1, torch::kInt64);
+  batch.queries.push_back(q);
+  batch.segment_ends = {T};
+  return batch;
+}
+
+double rpe_of_one_step(const std::string& reduction) {
+  const auto config = config::load_config(std::string(CHIMERA_SOURCE_DIR) + "/configs/tiny.yaml",
+                                          {"distill.rpe_reduction=" + reduction, "train.graph_rollout=off"});
+  torch::manual_seed(1);
+  auto student = make_student(config, /*load_weights=*/false);
+  launch::LocalCommunicator comm;
+  DistillStepContext ctx{student, &config, torch::kCPU, 0.0, nullptr, &comm, nullptr};
+  const auto batch = batch_with_padding(6, config.data.image_size);
+  return distill_step(ctx, batch, batch.segment_ends, torch::Tensor()).components.at("rpe").item<double>();
+}
+
+TEST(DistillStep, RpeSumIsEachSamplesSumOverItsQueriesAveragedOverTheBatch) {
+  // mean: (sum over the 6 valid queries) / 6; sum: (sum over them) / B = 2, so 3 times the mean.
+  const double mean = rpe_of_one_step("mean"), sum = rpe_of_one_step("sum");
+  ASSERT_GT(mean, 0);
+  EXPECT_NEAR(sum / mean, 3.0, 1e-5);
+}
+
+}  // namespace
+}  // namespace chimera::trainer
