@@ -14,6 +14,7 @@ distill:
   max_len: 200
   segments: 4
   weight: 0.001
+  rpe_reduction: sum   # the paper's L_RPE = sum over the 2 e_n queries (distill.queries 0)
   bptt: 0
   teacher: cache
   teacher_checkpoint: runs/paper-teacher
@@ -26,6 +27,8 @@ train:
   # rollout would keep ~70 GB of Kinaema activations, and its 6400 frames' ViT more.
   activation_checkpointing: full
 cache:
+  # T and the segment ends on multiples of 5: 38 targets of 20 x 3072 per episode (4.7 MB in
+  # float16); stride 1 draws any integer T as the paper does, at 188 targets (23 MB) per episode.
   stride: 5
   dtype: float16
   out: runs/paper-cache

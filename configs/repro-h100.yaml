@@ -4,9 +4,9 @@
 # machines: ~1.2M teacher parameters, ~0.9M student parameters.
 # Ratios kept from the paper: teacher deeper than the student (4 vs 2 layers), teacher
 # trained on longer sequences (T ~ U[25, 400] after its length curriculum) than the student
-# (T ~ U[50, 200]), B = 20 bottleneck tokens = 20 memory slots, N = 4 segments,
-# lambda = 0.001, cache stride 5, test sequences 4x the student's longest (800), test-shift motion
-# (25 cm / 10 deg) on held-out test scenes, batch 32.
+# (T ~ U[50, 200], any integer), B = 20 bottleneck tokens = 20 memory slots, N = 4 segments,
+# the paper's losses and query density, test sequences 4x the student's longest (800),
+# test-shift motion (25 cm / 10 deg) on held-out test scenes, batch 32.
 data:
   train: datasets/repro/train.h5
   val: datasets/repro/val.h5
@@ -72,19 +72,20 @@ distill:
   min_len: 50
   max_len: 200
   segments: 4
-  # The paper's lambda. L_dist sums |M - B~| over S x E values (20 x 128 here, 20 x 3072 there),
-  # so the paper's weight per value is lambda = 0.024 at this size; on the CPU 0.001 had no
-  # measurable effect and 0.01 / 0.024 helped (docs/results/2026-12-18-cpu-table1). Sweep it:
-  # scripts/repro.sh chimera+chimera@0.01+chimera@0.024+kinaema.
-  weight: 0.001
-  queries: 16
+  # The paper's losses (README.md, "Distillation"): L_RPE summed over all 2 e_n queries of a
+  # segment end (queries 0), L_dist summed over the S x E values, so its lambda = 0.001 at
+  # 20 x 3072 is 0.001 x 61 440 / (20 x 128) = 0.024 per value here. Sweep it as the paper does
+  # (0.0001 ... 0.1 there): scripts/repro.sh chimera+chimera@0.0024+chimera@0.24+kinaema.
+  weight: 0.024
+  rpe_reduction: sum
+  queries: 0
   teacher: cache
   teacher_checkpoint: runs/repro/teacher
   cache: runs/repro/cache
   epochs: 100
   out: runs/repro/chimera
 cache:
-  stride: 5
+  stride: 1             # any integer T, as the paper draws it: 188 targets per episode (1.9 GB in float16)
   dtype: float16
   prefix_batch: 32
   out: runs/repro/cache

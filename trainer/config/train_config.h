@@ -132,7 +132,7 @@ struct DistillConfig {
   std::string memory_map = "auto";
   // L_RPE of a segment end: `mean` over its queries, or `sum` over them (the paper's Σ_i), either
   // way a mean over the batch. With `sum`, λ balances the two terms as the paper's λ does when
-  // both sum: λ_paper x 61 440 / (tokens x dim) per value of L_dist (docs/DESIGN.md §5).
+  // both sum: λ_paper x 61 440 / (tokens x dim) per value of L_dist (README.md, "Distillation").
   std::string rpe_reduction = "mean";
   std::string teacher = "cache";  // cache | live
   std::string teacher_checkpoint = "";
