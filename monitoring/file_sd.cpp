@@ -71,4 +71,10 @@ void write_file_sd(const std::string &path,
   }
 }
 
+void remove_file_sd(const std::string &path) {
+  if (std::remove(path.c_str()) != 0 && errno != ENOENT)
+    throw std::runtime_error("monitoring.sd_file: cannot remove " + path +
+                             ": " + std::strerror(errno));
+}
+
 } // namespace chimera::monitoring

@@ -15,6 +15,11 @@ void write_file_sd(const std::string &path,
                    const std::vector<std::string> &endpoints,
                    const std::string &job, const std::string &stage);
 
+// Removes the file at the clean end of a run, so Prometheus drops its targets
+// instead of finding them down (ChimeraRankDown). A missing file is fine;
+// other failures throw std::runtime_error naming the path.
+void remove_file_sd(const std::string &path);
+
 // The JSON text write_file_sd writes.
 std::string file_sd_json(const std::vector<std::string> &endpoints,
                          const std::string &job, const std::string &stage);

@@ -66,6 +66,18 @@ void Monitor::publish_targets(const std::vector<std::string> &endpoints) const {
   write_file_sd(options_.sd_file, endpoints, options_.job, stage_name(stage_));
 }
 
+void Monitor::end_run(RunEnd end) {
+  metrics_->on_run_end(end);
+  if (rank_.rank == 0 && !options_.sd_file.empty()) {
+    try {
+      remove_file_sd(options_.sd_file);
+    } catch (const std::exception &e) {
+      log_(std::string("monitoring: ") + e.what());
+    }
+  }
+  finish();
+}
+
 void Monitor::finish() {
   if (!pusher_)
     return;

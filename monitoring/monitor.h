@@ -4,11 +4,11 @@
 // the optional Pushgateway pusher, and rank 0's file-SD JSON.
 //
 //   Monitor monitor(options, rank_info, Stage::kTeacher);
-//   auto endpoints = all_gather(monitor.endpoint());   // the caller's
-//   collective monitor.publish_targets(endpoints);                 // rank 0
-//   writes sd_file monitor.metrics().on_step({...});                   // every
-//   step monitor.finish();                                   // last push (also
-//   in ~Monitor)
+//   auto endpoints = all_gather(monitor.endpoint());  // the caller's collective
+//   monitor.publish_targets(endpoints);               // rank 0 writes sd_file
+//   monitor.metrics().on_step({...});                 // every step
+//   monitor.end_run(RunEnd::kComplete);               // clean end: last push,
+//                                                     // targets removed
 #include <functional>
 #include <memory>
 #include <string>
@@ -51,6 +51,12 @@ public:
   // Rank 0 with a non-empty sd_file writes every rank's endpoint there
   // (endpoints[r] = rank r's endpoint()); other ranks do nothing.
   void publish_targets(const std::vector<std::string> &endpoints) const;
+
+  // The clean end of this process (exit 0, or 75 to be requeued): marks the
+  // metrics finished (chimera_run_finished_timestamp_seconds), rank 0 removes
+  // the sd_file it wrote, then finish() pushes the mark. Never throws. A crash
+  // never gets here, so its targets stay listed and alert.
+  void end_run(RunEnd end);
 
   // Final Pushgateway push (bounded by push_timeout_s); idempotent, never
   // throws.

@@ -11,7 +11,7 @@
 namespace chimera::monitoring {
 
 // The pipeline stage a process runs; the value of the `stage` label.
-enum class Stage { kTeacher, kDistill, kCache, kEval };
+enum class Stage { kTeacher, kDistill, kPretrain, kCache, kEval };
 
 inline const char *stage_name(Stage stage) {
   switch (stage) {
@@ -19,6 +19,8 @@ inline const char *stage_name(Stage stage) {
     return "teacher";
   case Stage::kDistill:
     return "distill";
+  case Stage::kPretrain:
+    return "pretrain";
   case Stage::kCache:
     return "cache";
   case Stage::kEval:
@@ -32,12 +34,23 @@ inline Stage parse_stage(const std::string &name) {
     return Stage::kTeacher;
   if (name == "distill")
     return Stage::kDistill;
+  if (name == "pretrain")
+    return Stage::kPretrain;
   if (name == "cache")
     return Stage::kCache;
   if (name == "eval")
     return Stage::kEval;
   throw std::invalid_argument("monitoring: unknown stage '" + name +
-                              "' (must be one of teacher|distill|cache|eval)");
+                              "' (must be one of teacher|distill|pretrain|cache|eval)");
+}
+
+// How a process that ended cleanly ended: its work done (exit 0), or stopped
+// with a checkpoint to be requeued (exit 75). The value of the `outcome` label
+// of chimera_run_finished_timestamp_seconds; a crash sets neither.
+enum class RunEnd { kComplete, kRequeue };
+
+inline const char *run_end_name(RunEnd end) {
+  return end == RunEnd::kComplete ? "complete" : "requeue";
 }
 
 // This machine's host name (the default `host` label).

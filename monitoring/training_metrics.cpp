@@ -11,6 +11,17 @@
 namespace chimera::monitoring {
 namespace {
 
+#ifdef CHIMERA_VERSION
+constexpr const char *kVersion = CHIMERA_VERSION;
+#else
+constexpr const char *kVersion = "unknown";
+#endif
+#ifdef CHIMERA_HAS_CUDA
+constexpr const char *kCuda = "yes";
+#else
+constexpr const char *kCuda = "no";
+#endif
+
 double now_seconds() {
   using namespace std::chrono;
   return duration<double>(system_clock::now().time_since_epoch()).count();
@@ -134,12 +145,32 @@ TrainingMetrics::TrainingMetrics(std::shared_ptr<prometheus::Registry> registry,
                         "Unix time the metrics were created", constant, r)
                      .Add({});
   eval_family_ = &family(BuildGauge(), "chimera_eval_accuracy",
-                         "Mem-RPE accuracy by threshold "
+                         "Mem-RPE accuracy (0..1) by model, threshold "
                          "(1m_10deg|1m_90deg|2m_90deg) and sequence length",
                          constant, r);
   push_failures_ = &family(BuildCounter(), "chimera_pushgateway_failures_total",
                            "Failed Pushgateway pushes", constant, r)
                         .Add({});
+
+  run_step_ = &family(BuildGauge(), "chimera_run_step",
+                      "Optimizer step of the run, resumed steps included",
+                      constant, r)
+                   .Add({});
+  run_steps_planned_ =
+      &family(BuildGauge(), "chimera_run_steps_planned",
+              "Optimizer step the run ends at (train.steps or epochs)",
+              constant, r)
+           .Add({});
+  // Created at a clean end only: its absence is what a crash looks like.
+  run_finished_family_ =
+      &family(BuildGauge(), "chimera_run_finished_timestamp_seconds",
+              "Unix time the process ended cleanly, by outcome "
+              "(complete: exit 0, requeue: exit 75)",
+              constant, r);
+  family(BuildGauge(), "chimera_build_info",
+         "Always 1; the labels name the build", constant, r)
+      .Add({{"version", kVersion}, {"cuda", kCuda}})
+      .Set(1);
 
   const double now = now_seconds();
   start_time_->Set(now);
@@ -242,7 +273,18 @@ void TrainingMetrics::on_cache_build(int64_t targets) {
   touch_progress();
 }
 
-void TrainingMetrics::set_eval_accuracy(const std::string &threshold,
+void TrainingMetrics::set_run_steps(int64_t step, int64_t planned) {
+  run_step_->Set(static_cast<double>(step));
+  run_steps_planned_->Set(static_cast<double>(planned));
+}
+
+void TrainingMetrics::on_run_end(RunEnd end) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  run_finished_family_->Add({{"outcome", run_end_name(end)}}).Set(now_seconds());
+}
+
+void TrainingMetrics::set_eval_accuracy(const std::string &model,
+                                        const std::string &threshold,
                                         int64_t seq_len, double accuracy) {
   if (threshold != "1m_10deg" && threshold != "1m_90deg" &&
       threshold != "2m_90deg")
@@ -252,7 +294,9 @@ void TrainingMetrics::set_eval_accuracy(const std::string &threshold,
   std::lock_guard<std::mutex> lock(
       mutex_); // Family::Add is safe, the pair lookup is cheap
   eval_family_
-      ->Add({{"threshold", threshold}, {"seq_len", std::to_string(seq_len)}})
+      ->Add({{"model", model},
+             {"threshold", threshold},
+             {"seq_len", std::to_string(seq_len)}})
       .Set(accuracy);
 }
 

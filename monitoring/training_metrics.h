@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "monitoring/monitor_options.h"
 #include "monitoring/step_stats.h"
 
 namespace prometheus {
@@ -52,10 +53,17 @@ public:
   void on_cache_lookup(int64_t hits, int64_t misses);
   // build-cache: targets written.
   void on_cache_build(int64_t targets);
-  // threshold: 1m_10deg | 1m_90deg | 2m_90deg (anything else throws
-  // std::invalid_argument: labels must stay low-cardinality).
-  void set_eval_accuracy(const std::string &threshold, int64_t seq_len,
-                         double accuracy);
+  // The run's optimizer step (resumed steps included) and the step it ends
+  // at: with the step rate they give the dashboard's ETA.
+  void set_run_steps(int64_t step, int64_t planned);
+  // One evaluated model (its display name). threshold: 1m_10deg | 1m_90deg |
+  // 2m_90deg (anything else throws std::invalid_argument: labels must stay
+  // low-cardinality). accuracy: a fraction in [0, 1].
+  void set_eval_accuracy(const std::string &model, const std::string &threshold,
+                         int64_t seq_len, double accuracy);
+  // The process ended cleanly: chimera_run_finished_timestamp_seconds{outcome}
+  // appears, and the alert rules leave this rank's series alone.
+  void on_run_end(RunEnd end);
   // Counted by PushgatewayPusher.
   void on_push_failure();
 
@@ -103,6 +111,9 @@ private:
   prometheus::Gauge *start_time_ = nullptr;
   prometheus::Family<prometheus::Gauge> *eval_family_ = nullptr;
   prometheus::Counter *push_failures_ = nullptr;
+  prometheus::Gauge *run_step_ = nullptr;
+  prometheus::Gauge *run_steps_planned_ = nullptr;
+  prometheus::Family<prometheus::Gauge> *run_finished_family_ = nullptr;
 
   std::mutex mutex_; // guards the lazily created children and the mean
   double mean_step_seconds_ = 0; // exponential moving average of step time

@@ -1,5 +1,10 @@
 # Alert rules for Chimera training runs (loaded by prometheus.yml).
 # Every series carries job, stage, rank, host; alerts fire per rank.
+# A process that ends cleanly (exit 0, or 75 to be requeued) removes its file-SD
+# targets and exports chimera_run_finished_timestamp_seconds; the per-rank
+# alerts skip a rank that has it, so the Pushgateway's last copy of a finished
+# run stays quiet. A crash exports no mark: its targets stay listed (RankDown)
+# and its pushed group stops moving (NoProgress).
 groups:
   - name: chimera-recording
     rules:
@@ -16,7 +21,9 @@ groups:
     rules:
       - alert: ChimeraNoProgress
         # No step, checkpoint or heartbeat for 10 minutes while the exporter still answers: a hang.
-        expr: time() - chimera_last_progress_timestamp_seconds > 600
+        expr: |
+          time() - chimera_last_progress_timestamp_seconds > 600
+            unless on (job, stage, rank) chimera_run_finished_timestamp_seconds
         labels:
           severity: critical
         annotations:
@@ -24,7 +31,9 @@ groups:
           description: "Last step {{ $value | humanizeDuration }} ago: a hung collective, a stuck data loader or a deadlock."
 
       - alert: ChimeraRankDown
-        # The process behind a discovered target is gone (crash, OOM kill, lost node).
+        # The process behind a discovered target is gone (crash, OOM kill, lost node);
+        # a clean end takes its targets out of the SD file instead. The file-SD
+        # refresh_interval (prometheus.yml) must stay below this `for`.
         expr: up{job!="chimera-pushgateway"} == 0
         for: 2m
         labels:
@@ -34,7 +43,9 @@ groups:
 
       - alert: ChimeraBadSteps
         # Skipped or non-finite steps, or a loss that is NaN/Inf right now.
-        expr: increase(chimera_bad_steps_total[10m]) > 0 or chimera_loss != chimera_loss or abs(chimera_loss) == +Inf
+        expr: |
+          (increase(chimera_bad_steps_total[10m]) > 0 or chimera_loss != chimera_loss or abs(chimera_loss) == +Inf)
+            unless on (job, stage, rank) chimera_run_finished_timestamp_seconds
         labels:
           severity: warning
         annotations:
@@ -46,6 +57,7 @@ groups:
         expr: |
           time() - (chimera_checkpoint_last_success_timestamp_seconds or chimera_start_timestamp_seconds)
             > 2 * chimera_checkpoint_expected_interval_seconds
+            unless on (job, stage, rank) chimera_run_finished_timestamp_seconds
         for: 5m
         labels:
           severity: warning
@@ -57,6 +69,7 @@ groups:
           chimera:step_busy_seconds:mean5m
             > on (job, stage) group_left ()
               (1.5 * quantile by (job, stage) (0.5, chimera:step_busy_seconds:mean5m))
+            unless on (job, stage, rank) chimera_run_finished_timestamp_seconds
         for: 5m
         labels:
           severity: warning

@@ -85,6 +85,7 @@ TEST(FakeTrainingRank, DISABLED_Run) {
     s.mfu = 0.35 / slow;
     s.skipped = step == 7;
     m.on_step(s);
+    m.set_run_steps(step + 1, 100000);
     m.set_gpu_memory(1e9 + 1e6 * step, 2e9);
     m.on_cache_lookup(3, 1);
     m.on_cache_build(2);
@@ -92,9 +93,9 @@ TEST(FakeTrainingRank, DISABLED_Run) {
       m.on_checkpoint(0.01);
     if (step == 3) {
       for (int len : {200, 800}) {
-        m.set_eval_accuracy("1m_10deg", len, 0.2);
-        m.set_eval_accuracy("1m_90deg", len, 0.5);
-        m.set_eval_accuracy("2m_90deg", len, 0.7);
+        m.set_eval_accuracy("Chimera (ours)", "1m_10deg", len, 0.2);
+        m.set_eval_accuracy("Chimera (ours)", "1m_90deg", len, 0.5);
+        m.set_eval_accuracy("Chimera (ours)", "2m_90deg", len, 0.7);
       }
     }
   }

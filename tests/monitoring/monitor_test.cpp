@@ -108,7 +108,7 @@ TEST(Monitor, DisabledServesNothingButMetricsStillWork) {
   EXPECT_EQ(monitor.port(), 0);
   EXPECT_EQ(monitor.endpoint(), "");
   monitor.metrics().on_step(StepStats{});
-  monitor.metrics().set_eval_accuracy("1m_90deg", 800, 0.5);
+  monitor.metrics().set_eval_accuracy("Kinaema", "1m_90deg", 800, 0.5);
   EXPECT_EQ(http_get(port), "") << "nothing listens on " << port;
   PortHolder still_free(port); // and the port was never taken
 }
@@ -150,6 +150,44 @@ TEST(FileSd, RankZeroWritesOneGroupPerServingRank) {
             "\"mon-test\", \"stage\": \"distill\", \"rank\": \"2\"}}\n"
             "]\n");
   std::remove(path.c_str());
+}
+
+TEST(FileSd, CleanEndRemovesTheTargetsAndMarksTheRunFinished) {
+  const std::string path = ::testing::TempDir() + "chimera_sd_end_test.json";
+  std::remove(path.c_str());
+  MonitorOptions o = options_on(free_port());
+  o.sd_file = path;
+  Monitor rank1(o, RankInfo{1, 1, 2, "h"}, Stage::kCache);
+  Monitor rank0(o, RankInfo{0, 0, 2, "h"}, Stage::kCache);
+  rank0.publish_targets({"h:1", "h:2"});
+  ASSERT_NE(read_file(path), "");
+  rank1.end_run(RunEnd::kComplete);
+  EXPECT_NE(read_file(path), "") << "only rank 0 owns the file";
+  rank0.end_run(RunEnd::kComplete);
+  std::ifstream gone(path);
+  EXPECT_FALSE(gone.good()) << path << " still lists the finished run";
+  const std::string served = body(http_get(rank0.port()));
+  EXPECT_GT(find_value(served, "chimera_run_finished_timestamp_seconds",
+                       {{"job", "mon-test"},
+                        {"stage", "cache"},
+                        {"rank", "0"},
+                        {"host", "h"},
+                        {"outcome", "complete"}}),
+            1.6e9)
+      << served;
+  rank0.end_run(RunEnd::kComplete); // a second end (file gone) is quiet
+}
+
+TEST(FileSd, RemovingAMissingFileIsFineAnUnremovableOneNamesIt) {
+  EXPECT_NO_THROW(remove_file_sd(::testing::TempDir() + "no-such-sd.json"));
+  try {
+    remove_file_sd("/proc/self/status");
+    FAIL() << "expected std::runtime_error";
+  } catch (const std::runtime_error &e) {
+    EXPECT_NE(std::string(e.what()).find("/proc/self/status"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(FileSd, EscapesJsonAndNamesAnUnwritablePath) {

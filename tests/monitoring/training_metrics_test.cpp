@@ -119,8 +119,8 @@ TEST_F(TrainingMetricsTest, CacheGpuEvalAndPushCounters) {
   m.on_cache_lookup(1, 0);
   m.on_cache_build(12);
   m.set_gpu_memory(1e9, 2e9);
-  m.set_eval_accuracy("1m_10deg", 200, 0.25);
-  m.set_eval_accuracy("2m_90deg", 800, 0.75);
+  m.set_eval_accuracy("Chimera (ours)", "1m_10deg", 200, 0.25);
+  m.set_eval_accuracy("Kinaema", "2m_90deg", 800, 0.75);
   m.on_push_failure();
   m.on_checkpoint_failed();
   const std::string t = text(*registry);
@@ -130,17 +130,51 @@ TEST_F(TrainingMetricsTest, CacheGpuEvalAndPushCounters) {
   EXPECT_EQ(value(t, "chimera_gpu_memory_bytes", {{"kind", "allocated"}}), 1e9);
   EXPECT_EQ(value(t, "chimera_gpu_memory_bytes", {{"kind", "reserved"}}), 2e9);
   EXPECT_EQ(value(t, "chimera_eval_accuracy",
-                  {{"seq_len", "200"}, {"threshold", "1m_10deg"}}),
+                  {{"model", "Chimera (ours)"},
+                   {"seq_len", "200"},
+                   {"threshold", "1m_10deg"}}),
             0.25);
   EXPECT_EQ(value(t, "chimera_eval_accuracy",
-                  {{"seq_len", "800"}, {"threshold", "2m_90deg"}}),
+                  {{"model", "Kinaema"},
+                   {"seq_len", "800"},
+                   {"threshold", "2m_90deg"}}),
             0.75);
   EXPECT_EQ(value(t, "chimera_pushgateway_failures_total"), 1);
   EXPECT_EQ(value(t, "chimera_checkpoint_failures_total"), 1);
 }
 
+TEST_F(TrainingMetricsTest, RunStepsAndBuildInfo) {
+  m.set_run_steps(120, 500);
+  const std::string t = text(*registry);
+  EXPECT_EQ(value(t, "chimera_run_step"), 120);
+  EXPECT_EQ(value(t, "chimera_run_steps_planned"), 500);
+#ifdef CHIMERA_HAS_CUDA
+  const std::string cuda = "yes";
+#else
+  const std::string cuda = "no";
+#endif
+  EXPECT_EQ(value(t, "chimera_build_info",
+                  {{"version", CHIMERA_VERSION}, {"cuda", cuda}}),
+            1);
+}
+
+TEST_F(TrainingMetricsTest, RunFinishedAppearsOnlyAtACleanEnd) {
+  EXPECT_FALSE(has_series(text(*registry),
+                          "chimera_run_finished_timestamp_seconds", {}))
+      << "a running (or crashed) process has no finished mark";
+  const double start =
+      value(text(*registry), "chimera_start_timestamp_seconds");
+  m.on_run_end(RunEnd::kRequeue);
+  const std::string t = text(*registry);
+  EXPECT_GE(value(t, "chimera_run_finished_timestamp_seconds",
+                  {{"outcome", "requeue"}}),
+            start);
+  EXPECT_FALSE(has_series(t, "chimera_run_finished_timestamp_seconds",
+                          {{"outcome", "complete"}}));
+}
+
 TEST_F(TrainingMetricsTest, RejectsHighCardinalityOrUnknownLabelValues) {
-  EXPECT_THROW(m.set_eval_accuracy("1.5m_10deg", 200, 0.1),
+  EXPECT_THROW(m.set_eval_accuracy("m", "1.5m_10deg", 200, 0.1),
                std::invalid_argument);
   EXPECT_THROW(TrainingMetrics(registry, MetricLabels{"j", "training", 0, "h"}),
                std::invalid_argument);
