@@ -164,14 +164,14 @@ class Bench:
         batches = parse_ints(self.args.batch_sizes) or [int(self.cfg.get("train", {}).get("batch_size", 32))]
         for b in batches:
             for t in parse_ints(self.args.lengths) or [200]:
-                total = n * t
+                total = t  # the paper's T: the whole sequence, cut into n segments as chimera distill does
                 images = torch.randn(b, total, 3, o.image_size, o.image_size, device=dev)
                 odometry = torch.randn(b, total, 7, device=dev)
                 goals = [torch.randn(b, q, 3, o.image_size, o.image_size, device=dev) for _ in range(n)]
                 poses = [torch.randn(b, q, 12, device=dev) for _ in range(n)]
                 valid = [torch.ones(b, q, dtype=torch.bool, device=dev) for _ in range(n)]
                 targets = torch.randn(n, b, o.slots, o.student_dim, device=dev)
-                ends = [k * t for k in range(1, n + 1)]
+                ends = [-(-k * t // n) for k in range(1, n + 1)]  # ceil(k T / n), data/segment_plan.h
                 points = ends if bptt <= 0 else list(range(bptt, total, bptt)) + [total]
                 losses = {}
 

@@ -143,10 +143,11 @@ def test_teacher_train():
 
 
 def test_student_train():
-    records = bench("student-train", "--batch-sizes", "2", "--lengths", "3", "--queries", "2")
+    records = bench("student-train", "--batch-sizes", "2", "--lengths", "6", "--queries", "2")
     (r,) = check(records, "student-train", {"batch", "T", "segments", "steps", "queries_per_segment", "seq_per_s",
                                             "frames_per_s", "mfu", "peak_mem_bytes", "loss"})
-    assert r["segments"] == 4 and r["steps"] == 12 and r["queries_per_segment"] == 2
+    # T = 6 is the whole sequence (the paper's T), cut into 4 segments ending at 2, 3, 5, 6
+    assert r["T"] == 6 and r["segments"] == 4 and r["steps"] == 6 and r["queries_per_segment"] == 2
 
 
 def names_cut_to(summary_name, names, longest=80):
@@ -159,7 +160,7 @@ def names_cut_to(summary_name, names, longest=80):
 
 @pytest.mark.parametrize("case, extra, trace_name", [
     ("teacher-train", ["--lengths", "4", "--queries", "2"], "teacher-train-b2-T4"),
-    ("student-train", ["--lengths", "3", "--queries", "2"], "student-train-b2-T3"),
+    ("student-train", ["--lengths", "4", "--queries", "2"], "student-train-b2-T4"),
     ("student-step", ["--no-graph"], "student-step-eager-b2"),
 ])
 def test_profile_writes_a_chrome_trace_and_a_summary_that_agrees_with_it(tmp_path, case, extra, trace_name):
@@ -188,7 +189,7 @@ def test_scaling():
 @pytest.mark.parametrize("case,extra", [
     ("student-step", ["--batch-sizes", "1"]),
     ("teacher-train", ["--batch-sizes", "2", "--lengths", "4", "--queries", "2"]),
-    ("student-train", ["--batch-sizes", "2", "--lengths", "2", "--queries", "2"]),
+    ("student-train", ["--batch-sizes", "2", "--lengths", "4", "--queries", "2"]),
 ])
 def test_reference_ratio(case, extra):
     records = bench(case, *extra, "--reference")

@@ -1,6 +1,6 @@
 // `chimera bench scaling-dp`: data-parallel scaling of a whole training step (issue 12), run
 // with one process per GPU under mpirun / srun (launch/mpirun.sh) or alone. Per stage
-// (teacher: L_RPE + L_MIM at T; student: a distillation step of N segments of T steps) at a
+// (teacher: L_RPE + L_MIM at T; student: a distillation step of T steps in N segments) at a
 // per-rank batch b (--batch-sizes, default train.batch_size) and T (--lengths, default 200):
 //   alone     rank 0 runs the step (forward, backward, GradReducer over a local communicator,
 //             clip, FusedAdamW) while the other ranks wait: the 1-GPU throughput;

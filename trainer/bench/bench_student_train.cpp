@@ -1,6 +1,7 @@
 // `chimera bench student-train`: one distillation step of the student, through the very
-// function `chimera distill` runs (trainer::distill_step, trainer/distill_stage.h): N =
-// distill.segments segments of T frames each (--lengths, default 200), batch --batch-sizes
+// function `chimera distill` runs (trainer::distill_step, trainer/distill_stage.h): a sequence
+// of T frames (--lengths, default 200: the paper's longest T) in N = distill.segments segments
+// as `chimera distill` cuts it (data/segment_plan.h), batch --batch-sizes
 // (default train.batch_size = 32), --queries query images per segment end (default 16),
 // λ = distill.weight; the bottleneck targets B̃ are precomputed, as the teacher-target cache
 // supplies them (random tensors of the right shape: this is about time). The synthetic batch is
@@ -10,7 +11,7 @@
 // optimizer step (timed); the ATen ops of one more step, untimed, are counted with the session's
 // optimizer part added (CountedStep, bench_util.h).
 //
-// FLOPs per sequence: N*T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
+// FLOPs per sequence: T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
 // training = 3 x forward. MFU against --peak-flops.
 // Activation checkpointing: train.activation_checkpointing (--activation-checkpointing), reported
 // with train.recompute_chunk in every record; FLOPs count the model, not the recompute.
@@ -37,7 +38,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
   const int64_t bptt = args.config.distill.bptt;
   for (int64_t b : or_default(args.batch_sizes, {args.config.train.batch_size})) {
     for (int64_t t : or_default(args.lengths, {200})) {
-      const int64_t total = n * t;
+      const int64_t total = t;
       const auto run_step = random_student_step(student, args.config, device, b, t, q);
       torch::Tensor loss;
       auto step = [&] {

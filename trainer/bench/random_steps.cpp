@@ -1,5 +1,7 @@
 #include "trainer/bench/random_steps.h"
 
+#include "data/segment_plan.h"
+
 #include <memory>
 
 #include "data/batch.h"
@@ -34,24 +36,24 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
                                                                         const c10::Device& device, int64_t b,
                                                                         int64_t t, int64_t queries) {
   const auto& o = student->options;
-  const int64_t side = o.obs.vit.image_size, n = config.distill.segments, total = n * t;
+  const int64_t side = o.obs.vit.image_size, n = config.distill.segments, total = t;
+  const auto ends = data::SegmentPlan(t, t, n).for_length(t).ends;
   const auto f = torch::TensorOptions().device(device);
   auto batch = std::make_shared<data::Batch>();
   batch->length = total;
   const auto u8 = f.dtype(torch::kUInt8);  // images as the loader gives them (normalized in the step)
   batch->rgb = torch::randint(0, 256, {b, total, side, side, 3}, u8);
   batch->odometry = torch::randn({b, total, 7}, f);
-  std::vector<int64_t> ends;
-  for (int64_t k = 1; k <= n; ++k) {
+  for (int64_t end : ends) {
     data::QuerySet qs;
-    qs.step = k * t - 1;
+    qs.step = end - 1;
     qs.images = torch::randint(0, 256, {b, queries, side, side, 3}, u8);
     qs.translation = torch::randn({b, queries, 3}, f);
     qs.rotation = torch::randn({b, queries, 3, 3}, f);
     qs.valid = torch::ones({b, queries}, torch::kBool);  // on the host, as the loader gives it
     batch->queries.push_back(qs);
-    ends.push_back(k * t);
   }
+  batch->segment_ends = ends;
   // B̃ per segment end, as read from the cache (float32 on the device).
   const auto targets =
       config.distill.weight > 0 ? torch::randn({n, b, o.memory.slots, o.memory.dim}, f) : torch::Tensor();

@@ -19,8 +19,9 @@ namespace chimera::bench {
 std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher, const c10::Device& device, bool bf16,
                                                    int64_t b, int64_t t, int64_t queries);
 
-// One distillation step (trainer::distill_step): N = distill.segments segments of t steps,
-// `queries` per segment, random B̃ targets when distill.weight > 0; forward and backward, the
+// One distillation step (trainer::distill_step): a sequence of t steps (the paper's T) cut into
+// N = distill.segments segments by the segment plan's rule (data/segment_plan.h), `queries` per
+// segment end, random B̃ targets when distill.weight > 0; forward and backward, the
 // earlier pieces' backward under `reducer`'s no_sync when one is given (as `chimera distill`).
 // Returns the step's (detached) loss. The closure keeps a pointer to `config`: it must outlive it.
 std::function<torch::Tensor(trainer::GradReducer* reducer)> random_student_step(models::StudentModel student,
