@@ -104,15 +104,15 @@ TrainingMetrics::TrainingMetrics(std::shared_ptr<prometheus::Registry> registry,
   throughput_ = &family(BuildGauge(), "chimera_throughput_frames_per_second",
                         "Frames per second of the last step", constant, r)
                      .Add({});
-  mfu_ = &family(BuildGauge(), "chimera_mfu_ratio",
-                 "Model FLOP utilization of the last step (0..1)", constant, r)
-              .Add({});
-  auto &gpu =
-      family(BuildGauge(), "chimera_gpu_memory_bytes",
-             "GPU memory held by the caching allocator (allocated|reserved)",
-             constant, r);
-  gpu_allocated_ = &gpu.Add({{"kind", "allocated"}});
-  gpu_reserved_ = &gpu.Add({{"kind", "reserved"}});
+  // MFU and GPU memory appear once reported: a CPU run or a loop that cannot
+  // count its FLOPs exports no 0 that reads as a measurement.
+  mfu_family_ =
+      &family(BuildGauge(), "chimera_mfu_ratio",
+              "Model FLOP utilization of the last step (0..1)", constant, r);
+  gpu_family_ =
+      &family(BuildGauge(), "chimera_gpu_memory_bytes",
+              "GPU memory held by the caching allocator (allocated|reserved)",
+              constant, r);
   auto &cache = family(BuildCounter(), "chimera_cache_targets_total",
                        "Teacher-target cache lookups (hit|miss)", constant, r);
   cache_hits_ = &cache.Add({{"result", "hit"}});
@@ -232,7 +232,7 @@ void TrainingMetrics::on_step(const StepStats &s) {
     if (s.step_seconds > 0)
       throughput_->Set(static_cast<double>(s.frames) / s.step_seconds);
     if (s.mfu)
-      mfu_->Set(*s.mfu);
+      mfu_family_->Add({}).Set(*s.mfu); // Add returns the existing child
   }
   touch_progress();
 }
@@ -256,8 +256,8 @@ void TrainingMetrics::on_checkpoint_failed() {
 
 void TrainingMetrics::set_gpu_memory(double allocated_bytes,
                                      double reserved_bytes) {
-  gpu_allocated_->Set(allocated_bytes);
-  gpu_reserved_->Set(reserved_bytes);
+  gpu_family_->Add({{"kind", "allocated"}}).Set(allocated_bytes);
+  gpu_family_->Add({{"kind", "reserved"}}).Set(reserved_bytes);
 }
 
 void TrainingMetrics::on_cache_lookup(int64_t hits, int64_t misses) {

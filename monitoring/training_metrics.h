@@ -96,9 +96,8 @@ private:
   prometheus::Counter *data_wait_ = nullptr;
   prometheus::Counter *allreduce_exposed_ = nullptr;
   prometheus::Gauge *throughput_ = nullptr;
-  prometheus::Gauge *mfu_ = nullptr;
-  prometheus::Gauge *gpu_allocated_ = nullptr;
-  prometheus::Gauge *gpu_reserved_ = nullptr;
+  prometheus::Family<prometheus::Gauge> *mfu_family_ = nullptr;
+  prometheus::Family<prometheus::Gauge> *gpu_family_ = nullptr;
   prometheus::Counter *cache_hits_ = nullptr;
   prometheus::Counter *cache_misses_ = nullptr;
   prometheus::Counter *cache_built_ = nullptr;

@@ -6,6 +6,7 @@
 
 #ifdef CHIMERA_HAS_CUDA
 #include <ATen/cuda/CUDAContext.h>
+#include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
 #include "checkpoints/checkpoint_store.h"
@@ -58,7 +59,41 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// The caching allocator's view of this rank's GPU (what the dashboard's GPU memory panel draws).
+void report_gpu_memory(const torch::Device& device, monitoring::TrainingMetrics& metrics) {
+#ifdef CHIMERA_HAS_CUDA
+  if (!device.is_cuda()) return;
+  const auto stats = c10::cuda::CUDACachingAllocator::getDeviceStats(device.index() < 0 ? 0 : device.index());
+  const auto aggregate = static_cast<size_t>(c10::CachingAllocator::StatType::AGGREGATE);
+  metrics.set_gpu_memory(static_cast<double>(stats.allocated_bytes[aggregate].current),
+                         static_cast<double>(stats.reserved_bytes[aggregate].current));
+#else
+  (void)device;
+  (void)metrics;
+#endif
+}
+
 }  // namespace
+
+std::unique_ptr<monitoring::Monitor> start_monitor(const config::Config& config, launch::Communicator& comm,
+                                                   const std::string& stage, int64_t checkpoint_every_steps) {
+  if (!config.monitoring.enabled) return nullptr;
+  auto& world = launch::World::get();
+  monitoring::RankInfo rank_info{world.rank(), world.local_rank(), world.size(), world.hostname()};
+  auto monitor = std::make_unique<monitoring::Monitor>(config.monitoring.options(checkpoint_every_steps), rank_info,
+                                                       monitoring::parse_stage(stage));
+  // Rank 0 lists every rank's endpoint for Prometheus' file service discovery.
+  const std::string mine = monitor->endpoint();
+  auto bytes = torch::zeros({256}, torch::kUInt8);
+  std::memcpy(bytes.data_ptr(), mine.data(), std::min<size_t>(mine.size(), 255));
+  const auto gathered = comm.all_gather(bytes, "monitoring-endpoints");
+  std::vector<std::string> endpoints;
+  for (int64_t r = 0; r < gathered.size(0); ++r) {
+    endpoints.emplace_back(reinterpret_cast<const char*>(gathered[r].contiguous().data_ptr<uint8_t>()));
+  }
+  monitor->publish_targets(endpoints);
+  return monitor;
+}
 
 torch::Device training_device(const config::TrainConfig& train) {
   auto& world = launch::World::init({/*use_cuda=*/train.device != "cpu"});
@@ -106,21 +141,7 @@ TrainingSession::TrainingSession(const config::Config& config, SessionSetup setu
   checkpoint_options.async = config.checkpoint.async;
   checkpointer_ = std::make_unique<checkpoints::Checkpointer>(checkpoint_options, collective_over(cpu_comm_));
 
-  if (config.monitoring.enabled) {
-    monitoring::RankInfo rank_info{world.rank(), world.local_rank(), world.size(), world.hostname()};
-    monitor_ = std::make_unique<monitoring::Monitor>(config.monitoring.options(config.checkpoint.every_steps),
-                                                     rank_info, monitoring::parse_stage(setup_.stage));
-    // Rank 0 lists every rank's endpoint for Prometheus' file service discovery.
-    const std::string mine = monitor_->endpoint();
-    auto bytes = torch::zeros({256}, torch::kUInt8);
-    std::memcpy(bytes.data_ptr(), mine.data(), std::min<size_t>(mine.size(), 255));
-    const auto gathered = cpu_comm_->all_gather(bytes, "monitoring-endpoints");
-    std::vector<std::string> endpoints;
-    for (int64_t r = 0; r < gathered.size(0); ++r) {
-      endpoints.emplace_back(reinterpret_cast<const char*>(gathered[r].contiguous().data_ptr<uint8_t>()));
-    }
-    monitor_->publish_targets(endpoints);
-  }
+  monitor_ = start_monitor(config, *cpu_comm_, setup_.stage, config.checkpoint.every_steps);
   progress_ = std::make_unique<ProgressLog>(setup_.stage, budget_.total_steps, config.train.log_every, is_rank0());
 }
 
@@ -213,6 +234,8 @@ void TrainingSession::resolve(PendingStep& pending) {
     stats.allreduce_exposed_seconds = report.exposed_allreduce_s;
     stats.skipped = !applied;
     monitor_->metrics().on_step(stats);
+    monitor_->metrics().set_run_steps(report.step, budget_.total_steps);
+    report_gpu_memory(device_, monitor_->metrics());
   }
 }
 
@@ -221,6 +244,7 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
   reducer_->broadcast_parameters();
   reducer_->broadcast_buffers();
   module_.train();
+  if (monitor_) monitor_->metrics().set_run_steps(start_step_, budget_.total_steps);  // after resume()
   Outcome outcome = Outcome::kFinished;
   std::unique_ptr<PendingStep> pending;  // the last step, until its numbers are read
   const auto settle = [&] {
@@ -281,7 +305,9 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
   }
   settle();
   checkpointer_->wait();
-  if (monitor_) monitor_->finish();
+  if (monitor_) {
+    monitor_->end_run(outcome == Outcome::kFinished ? monitoring::RunEnd::kComplete : monitoring::RunEnd::kRequeue);
+  }
   progress_->finish(outcome == Outcome::kFinished
                         ? "finished " + std::to_string(budget_.total_steps) + " steps"
                         : "stopped with a checkpoint; resume with checkpoint.resume=auto");

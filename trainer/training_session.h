@@ -61,6 +61,13 @@ torch::Device training_device(const config::TrainConfig& train);
 // "NVIDIA H100 80GB HBM3" on CUDA, "cpu (N threads)" on CPU: what results and benchmarks record.
 std::string device_name(const torch::Device& device);
 
+// This rank's Monitor for `stage` (teacher|distill|pretrain|cache|eval), or null when
+// monitoring.enabled is off; rank 0 lists every rank's endpoint, gathered over `comm`, in
+// monitoring.sd_file. Collective: every rank of `comm` calls it. End a clean run with
+// Monitor::end_run, which takes the targets down again.
+std::unique_ptr<monitoring::Monitor> start_monitor(const config::Config& config, launch::Communicator& comm,
+                                                   const std::string& stage, int64_t checkpoint_every_steps = 0);
+
 // What a stage's step computed on this rank (all scalars detached).
 struct StepOutput {
   torch::Tensor loss;                               // the optimized loss, local mean

@@ -2,7 +2,8 @@
 # Rank 0 of every run writes a file-SD JSON (monitoring.sd_file) listing each
 # rank's /metrics endpoint; point monitoring.sd_file of every run into the
 # directory below (one file per run, e.g. <dir>/<job>.json) and Prometheus
-# finds new multi-node jobs without edits or restarts.
+# finds new multi-node jobs without edits or restarts. A run that ends cleanly
+# removes its file, so its targets go away instead of failing.
 #   prometheus --config.file=monitoring/prometheus/prometheus.yml
 global:
   scrape_interval: 15s

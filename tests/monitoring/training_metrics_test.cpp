@@ -79,6 +79,15 @@ TEST_F(TrainingMetricsTest, StepUpdatesCountersGaugesAndHistogram) {
                    50);
 }
 
+TEST_F(TrainingMetricsTest, MfuAndGpuMemoryOnlyOnceReported) {
+  StepStats s = good_step();
+  s.mfu.reset();
+  m.on_step(s);
+  const std::string t = text(*registry);
+  EXPECT_FALSE(has_series(t, "chimera_mfu_ratio"));
+  EXPECT_FALSE(has_series(t, "chimera_gpu_memory_bytes"));
+}
+
 TEST_F(TrainingMetricsTest, SkippedOrNonFiniteStepsAreBadNotProgress) {
   StepStats skipped = good_step();
   skipped.skipped = true;

@@ -254,7 +254,8 @@ def run():
         wait_for_samples(prom, JOB, job, job_log)
         wait_for_series(prom, f'chimera_checkpoint_last_success_timestamp_seconds{{job="{JOB}"}} > 0', 2, job, job_log)
         wait_for_samples(prom, STAND_IN_JOB, stand_in, stand_in_log)
-        # While the ranks still serve: their /metrics text, for promtool.
+        # While the ranks still serve: the SD file and their /metrics text, for promtool.
+        sd_groups = json.loads(sd_file.read_text())
         exposition, stand_in_exposition = serving(sd_file), serving(stand_in_sd)
         at = time.time()  # queries are evaluated here, before the ranks' series go stale
         job.send_signal(signal.SIGUSR1)  # mpirun forwards it: checkpoint and exit 75
@@ -264,7 +265,7 @@ def run():
         assert rc == 75 and "stopped with a checkpoint" in log, f"train-teacher ended with {rc}:\n{log[-3000:]}"
         rc = stand_in.wait(timeout=30)
         assert rc == 0, f"stand-in job failed ({rc}):\n" + stand_in_log.read_text()[-3000:]
-        yield dict(prom=prom, at=at, start=start, sd_file=sd_file, exposition=exposition,
+        yield dict(prom=prom, at=at, start=start, sd_file=sd_file, sd_groups=sd_groups, exposition=exposition,
                    stand_in_exposition=stand_in_exposition, tmp=tmp)
     finally:
         stop(job)
@@ -305,7 +306,7 @@ def test_loss_components_for_both_ranks(run):
 
 
 def test_targets_come_from_rank0_file_sd(run):
-    groups = json.loads(run["sd_file"].read_text())
+    groups = run["sd_groups"]
     assert [g["labels"]["rank"] for g in groups] == ["0", "1"]
     assert all(g["labels"]["job"] == JOB and g["labels"]["stage"] == "teacher" for g in groups)
     targets = [t for g in groups for t in g["targets"]]
@@ -316,6 +317,9 @@ def test_targets_come_from_rank0_file_sd(run):
     assert sorted((r["metric"]["rank"], r["value"][1]) for r in up) == [("0", "1"), ("1", "1")], up
     hosts = {r["metric"]["instance"] for r in up}
     assert hosts == set(targets), (hosts, targets)
+    # Stopped with a checkpoint (exit 75): rank 0 took the targets down, nothing is left to
+    # fail its scrapes and page (ChimeraRankDown) while the job waits to be requeued.
+    assert not run["sd_file"].exists(), run["sd_file"].read_text()
 
 
 # What a teacher run serves with values (cache and eval metrics are the other stages').
@@ -362,10 +366,12 @@ def grafana_to_promql(expr, job):
 
 
 def test_every_dashboard_query_returns_data(run):
-    # Against the stand-in: the real teacher run has no cache or eval metrics.
+    # Against the stand-in, which reports everything a GPU run would (MFU, GPU memory).
+    # Panels of finished stages have no data while it runs; test_monitoring_dashboard.py
+    # checks every panel against real runs.
     prom, at = run["prom"], run["at"]
     empty = []
-    exprs = list(dashboard_exprs())
+    exprs = [(t, e) for t, e in dashboard_exprs() if "chimera_run_finished_timestamp_seconds" not in e]
     assert len(exprs) >= 15
     for title, expr in exprs:
         promql = grafana_to_promql(expr, STAND_IN_JOB)

@@ -254,20 +254,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
               << " targets) already committed, not recomputed\n";
   }
 
-  std::unique_ptr<monitoring::Monitor> monitor;
-  if (config.monitoring.enabled) {
-    monitoring::RankInfo info{world.rank(), world.local_rank(), world.size(), world.hostname()};
-    monitor = std::make_unique<monitoring::Monitor>(config.monitoring.options(), info, monitoring::Stage::kCache);
-    const std::string mine_endpoint = monitor->endpoint();
-    auto bytes = torch::zeros({256}, torch::kUInt8);
-    std::memcpy(bytes.data_ptr(), mine_endpoint.data(), std::min<size_t>(mine_endpoint.size(), 255));
-    const auto gathered = comm->all_gather(bytes, "cache-monitoring-endpoints");
-    std::vector<std::string> endpoints;
-    for (int64_t r = 0; r < gathered.size(0); ++r) {
-      endpoints.emplace_back(reinterpret_cast<const char*>(gathered[r].contiguous().data_ptr<uint8_t>()));
-    }
-    monitor->publish_targets(endpoints);
-  }
+  const auto monitor = start_monitor(config, *comm, "cache");
 
   BuildProgress progress(total, done, rank, W, rank == 0);
   const double delay = test_delay_seconds();
@@ -287,7 +274,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
     if (delay > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay));
     if (launch::stop_requested() && c + 1 < chunks.size()) {
       progress.finish("stopped after committing chunk " + std::to_string(c) + "; run again to resume");
-      if (monitor) monitor->finish();
+      if (monitor) monitor->end_run(monitoring::RunEnd::kRequeue);
       return kRequeueExitCode;
     }
   }
@@ -353,7 +340,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
                   static_cast<long long>(result.targets_computed), result.targets_per_s);
     progress.finish(line);
   });
-  if (monitor) monitor->finish();
+  if (monitor) monitor->end_run(monitoring::RunEnd::kComplete);
   if (summary) *summary = result;
   return 0;
 }

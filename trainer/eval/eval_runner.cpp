@@ -14,6 +14,8 @@
 #include "launch/world.h"
 #include "models/pose.h"
 #include "models/student_step_graph.h"
+#include "monitoring/monitor.h"
+#include "trainer/eval/eval_metrics.h"
 #include "trainer/eval/memory_stability.h"
 #include "trainer/eval/model_names.h"
 #include "trainer/eval/predictions_h5.h"
@@ -222,6 +224,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
                                 "e.g. eval.checkpoints=[runs/teacher,runs/student]");
   }
   auto dataset = open_split(config, config.eval.split);
+  const auto monitor = start_monitor(config, *comm, "eval");
   const bool observed = config.eval.queries == "observed";
 
   EvalResults results;
@@ -276,6 +279,7 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
         if (config.eval.episodes > 0 && counted >= config.eval.episodes) break;
         ++counted;
         if (counted % comm->size() != static_cast<int64_t>(comm->rank())) continue;  // this rank's share
+        if (monitor) monitor->metrics().heartbeat();
         int64_t local = 0;
         auto& file = dataset->file_of(episode, local);
         const auto images = data::normalize_on_device(file.read_rgb(local, 0, length), device).unsqueeze(0);
@@ -340,9 +344,11 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
     stability.merge_over(*comm);
     result.stability = stability.result();
     results.settings.episodes = evaluated;
+    if (monitor) report_eval_accuracy(result, monitor->metrics());
     results.models.push_back(result);
   }
   if (predictions) predictions->close();
+  if (monitor) monitor->end_run(monitoring::RunEnd::kComplete);
   return results;
 }
 
