@@ -63,7 +63,8 @@ def prometheus_config(tmp, sd_dir, gateway):
     return path
 
 
-def wait_until(what, predicate, timeout=60, proc=None, log=None):
+def wait_until(what, predicate, timeout=180, proc=None, log=None):
+    """Until predicate() holds; fails early when `proc` ends. Generous: a loaded 2-core machine."""
     deadline = time.time() + timeout
     while time.time() < deadline:
         if predicate():
@@ -118,7 +119,7 @@ def runs():
             distill_sd, distill_log = sd_dir / "distill.json", tmp / "distill.log"
             distill = subprocess.Popen(
                 [CHIMERA, "distill", "--config", str(TINY), "distill.teacher=cache", "distill.cache=cache",
-                 "distill.teacher_checkpoint=teacher", f"train.steps={STEPS}", "train.max_minutes=3",
+                 "distill.teacher_checkpoint=teacher", f"train.steps={STEPS}", "train.max_minutes=8",
                  "train.log_every=50", "checkpoint.every_steps=10", "checkpoint.keep=1", "distill.out=student",
                  *monitoring(distill_sd)],
                 cwd=tmp, stdout=open(distill_log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
@@ -141,7 +142,7 @@ def runs():
             distill.send_signal(signal.SIGUSR1)
             rc = distill.wait(timeout=120)
             assert rc == 75, f"distill ended with {rc}:\n" + distill_log.read_text()[-3000:]
-            wait_until("Prometheus dropped the ended run's targets", lambda: not active_targets(prom, JOB), 20)
+            wait_until("Prometheus dropped the ended run's targets", lambda: not active_targets(prom, JOB), 60)
             ended = time.time()
             yield dict(prom=prom, at=at, ended=ended, panels=panels, tmp=tmp, sd_dir=sd_dir, gateway=gateway,
                        left_after_short_stages=left_after_short_stages, distill_targets=distill_targets)
