@@ -5,7 +5,8 @@ counts match exactly and a C++ state dict would load): ViT-S/14 in the DINOv2 la
 observation encoder, the Kinaema memory with its shared GRU gate, the LBHT / History
 Transformer, the pose decoder and the MIM head; attention through
 torch.nn.functional.scaled_dot_product_attention. Written the way a PyTorch user would write
-them: no fusion, no CUDA graphs, bf16 via torch.autocast by the caller. Activation
+them: no fusion, no CUDA graphs; for training bf16 via torch.autocast by the caller (fp32
+masters), for inference the weights themselves in bf16 (prepare_for_inference). Activation
 checkpointing follows train.activation_checkpointing as the C++ models apply it, through
 torch.utils.checkpoint (non-reentrant): `encoder` recomputes every ViT in chunks of
 train.recompute_chunk images, `full` also each teacher block and each student update; so both
@@ -203,11 +204,17 @@ class ViT(nn.Module):
         g, d = self.o.pos_grid, self.o.embed_dim
         if gh == g and gw == g:
             return self.pos_embed
+        cached = getattr(self, "frozen_pos_embed", None)
+        if cached is not None and (gh, gw) in cached:
+            return cached[(gh, gw)]
         cls_pos, grid = self.pos_embed[:, :1], self.pos_embed[:, 1:].reshape(1, g, g, d).permute(0, 3, 1, 2)
         grid = F.interpolate(grid.float(), scale_factor=((gh + 0.1) / g, (gw + 0.1) / g), mode="bicubic",
                              align_corners=False, recompute_scale_factor=False)
         grid = grid.to(self.pos_embed.dtype).permute(0, 2, 3, 1).reshape(1, gh * gw, d)
-        return torch.cat([cls_pos, grid], 1)
+        resized = torch.cat([cls_pos, grid], 1)
+        if cached is not None:
+            cached[(gh, gw)] = resized.detach()
+        return resized
 
     def forward(self, images, mask=None):
         if not (self.o.recompute_encoder and torch.is_grad_enabled()):
@@ -436,6 +443,25 @@ class TeacherModel(nn.Module):
         masked = min(max(round(self.o.mim_mask_ratio * patches), 1), patches - 1)
         noise = torch.rand(b * q, patches, device=goal_images.device)
         return (noise.argsort(1).argsort(1) < masked).view(b, q, patches)
+
+
+@torch.no_grad()
+def prepare_for_inference(model, dtype):
+    """What a user serving the model does once: eval mode, weights in `dtype` (no autocast
+    casts per call), each LayerScale folded into the Linear before it, and each ViT's position
+    embedding resized once per grid instead of on every call."""
+    for block in model.modules():
+        if isinstance(block, TransformerBlock):
+            for scale, linear in ((block.ls1, block.attn.proj), (block.ls2, block.mlp.fc2)):
+                if scale is not None:
+                    linear.weight.mul_(scale.gamma[:, None])
+                    linear.bias.mul_(scale.gamma)
+            block.ls1 = block.ls2 = None
+    model.to(dtype).eval()
+    for vit in model.modules():
+        if isinstance(vit, ViT):
+            vit.frozen_pos_embed = {}
+    return model
 
 
 # ---- losses (models/losses.h) ------------------------------------------------------------

@@ -5,6 +5,7 @@ timings (benchmarks never assert times). The reference models (bench/reference/c
 must have exactly our parameter counts: at paper sizes (counted on the meta device, nothing
 allocated) and at the tiny config against `chimera info`.
 """
+import copy
 import json
 import os
 import shutil
@@ -24,8 +25,8 @@ COMMON = ["--config", TINY, "--device", "cpu", "--repeats", "2", "--warmup", "1"
 BASE_FIELDS = {"case", "device", "dtype", "repeats", "warmup", "median_ms"}
 
 
-def bench(case, *extra):
-    r = run_chimera("bench", case, *COMMON, *extra, timeout=300)
+def bench(case, *extra, timeout=300):
+    r = run_chimera("bench", case, *COMMON, *extra, timeout=timeout)
     assert r.returncode == 0, r.stderr + r.stdout
     records = json.loads(r.stdout)
     assert isinstance(records, list) and records
@@ -204,6 +205,45 @@ def test_reference_ratio(case, extra):
         assert r["speedup_vs_ref"] == pytest.approx(1 / r["ratio_ours_over_ref"], rel=1e-4)
     # The same parameter count on both sides.
     assert {r["params"] for r in ours} == {r["params"] for r in theirs}
+
+
+def test_reference_inference_preparation_changes_no_output():
+    """prepare_for_inference (LayerScale folded into the Linear before it, the resized position
+    embedding kept) gives the eager model's step outputs, in float32 to rounding."""
+    import torch
+    import chimera_ref as ref
+    cfg = yaml.safe_load(TINY.read_text())
+    cfg["model"]["encoder"]["layerscale_init"] = 0.3  # a LayerScale to fold; tiny's 2x2 grid resizes a 4x4 one
+    sizes = ref.ModelSizes.from_config(cfg)
+    torch.manual_seed(0)
+    plain = ref.StudentModel(sizes).eval()
+    for p in plain.parameters():  # LayerScale and the rest away from their init values
+        p.data.add_(0.05 * torch.randn_like(p))
+    prepared = ref.prepare_for_inference(copy.deepcopy(plain), torch.float32)
+    torch.manual_seed(1)
+    image, odometry = torch.randn(2, 3, sizes.image_size, sizes.image_size), torch.randn(2, 7)
+    goals = torch.randn(2, 3, 3, sizes.image_size, sizes.image_size)
+    with torch.no_grad():
+        for _ in range(2):  # the second call reads the kept position embedding
+            m_plain = plain.update(plain.init_memory(2), plain.obs_encoder(image, odometry))
+            m_prep = prepared.update(prepared.init_memory(2), prepared.obs_encoder(image, odometry))
+            assert torch.allclose(m_prep, m_plain, atol=1e-5)
+            assert torch.allclose(prepared.decode(m_prep, goals), plain.decode(m_plain, goals), atol=1e-4)
+    assert all(b.ls1 is None and b.ls2 is None for b in prepared.modules() if isinstance(b, ref.TransformerBlock))
+    assert any(getattr(v, "frozen_pos_embed", None) for v in prepared.modules() if isinstance(v, ref.ViT))
+
+
+def test_compiled_reference_is_reported_beside_the_eager_one():
+    """--compile-reference: the reference's torch.compile twin, matched to our records as compiled_ref_*."""
+    records = bench("student-step", "--batch-sizes", "1", "--compile-reference", timeout=600)
+    theirs = {r["variant"]: r for r in records if r["case"] == "student-step/reference"}
+    assert set(theirs) == {"eager", "compile-reduce-overhead"}
+    ours = [r for r in records if r["case"] == "student-step"]
+    assert ours
+    for r in ours:
+        assert r["ref_median_ms"] == theirs["eager"]["median_ms"]
+        assert r["compiled_ref_median_ms"] == theirs["compile-reduce-overhead"]["median_ms"]
+        assert r["speedup_vs_compiled_ref"] == pytest.approx(r["compiled_ref_median_ms"] / r["median_ms"], rel=1e-4)
 
 
 MPIRUN = shutil.which("mpirun")

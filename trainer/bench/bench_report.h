@@ -59,6 +59,7 @@ struct BenchArgs {
   bool graph = true;                   // student-step / scaling: also time the CUDA-graph step
   bool bf16_weights = true;            // student-step / scaling graph: bf16 weight copy (CUDA + bf16)
   bool reference = false;              // also run bench/reference (PyTorch eager) and report ratios
+  bool compile_reference = false;      // the reference's torch.compile twin too (compiled_ref_* fields)
   std::string profile;                 // teacher-train / student-train: profile one more step into this
                                        // folder (trainer/bench/step_profiler.h); "" = off
 };

@@ -282,6 +282,7 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
                                      "--device", device.is_cuda() ? "cuda" : "cpu", "--repeats",
                                      std::to_string(args.repeats), "--warmup", std::to_string(args.warmup),
                                      "--queries", std::to_string(args.queries), "--out", out_path};
+  if (args.compile_reference) argv_s.push_back("--compile");
   if (!batches.empty()) argv_s.insert(argv_s.end(), {"--batch-sizes", join_ints(batches)});
   if (!lengths.empty()) argv_s.insert(argv_s.end(), {"--lengths", join_ints(lengths)});
   std::vector<char*> argv;
@@ -332,21 +333,28 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
     }
     theirs.push_back(std::move(r));
   }
+  // Each of our records against the reference's eager record of its (batch, T) -> ref_*, and
+  // against its compiled one -> compiled_ref_*.
   for (Record& ours : report.records()) {
     const Value* c = ours.find("case");
     if (!c || std::get<std::string>(*c) != case_name || !ours.find("median_ms")) continue;
-    for (const Record& ref : theirs) {
-      if (int_field(ref, "batch", -1) != int_field(ours, "batch", -1) || int_field(ref, "T", -1) != int_field(ours, "T", -1))
-        continue;
-      const double mine = num_field(ours, "median_ms"), ref_ms = num_field(ref, "median_ms");
-      ours.set("ref_median_ms", ref_ms);
-      if (mine > 0 && ref_ms > 0) {
-        ours.set("ratio_ours_over_ref", mine / ref_ms).set("speedup_vs_ref", ref_ms / mine);
+    for (const std::string prefix : {"ref", "compiled_ref"}) {
+      for (const Record& ref : theirs) {
+        const Value* v = ref.find("variant");
+        const bool compiled = v && std::get<std::string>(*v).rfind("compile", 0) == 0;
+        if (compiled != (prefix == "compiled_ref") || int_field(ref, "batch", -1) != int_field(ours, "batch", -1) ||
+            int_field(ref, "T", -1) != int_field(ours, "T", -1))
+          continue;
+        const double mine = num_field(ours, "median_ms"), ref_ms = num_field(ref, "median_ms");
+        ours.set(prefix + "_median_ms", ref_ms);
+        if (mine > 0 && ref_ms > 0) {
+          ours.set("ratio_ours_over_" + prefix, mine / ref_ms).set("speedup_vs_" + prefix, ref_ms / mine);
+        }
+        const double mem = num_field(ours, "peak_mem_bytes"), ref_mem = num_field(ref, "peak_mem_bytes");
+        if (ref.find("peak_mem_bytes")) ours.set(prefix + "_peak_mem_bytes", static_cast<int64_t>(ref_mem));
+        if (mem > 0 && ref_mem > 0) ours.set("mem_ratio_ours_over_" + prefix, mem / ref_mem);
+        break;
       }
-      const double mem = num_field(ours, "peak_mem_bytes"), ref_mem = num_field(ref, "peak_mem_bytes");
-      if (ref.find("peak_mem_bytes")) ours.set("ref_peak_mem_bytes", static_cast<int64_t>(ref_mem));
-      if (mem > 0 && ref_mem > 0) ours.set("mem_ratio_ours_over_ref", mem / ref_mem);
-      break;
     }
   }
   for (Record& r : theirs) report.records().push_back(std::move(r));

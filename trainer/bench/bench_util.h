@@ -113,7 +113,9 @@ class CountedStep {
 // its medians into `report`'s records of that case: for each record whose (batch, T) match,
 // ref_median_ms, ratio_ours_over_ref = median_ms / ref_median_ms (lower is better) and
 // speedup_vs_ref = 1 / ratio; with peak memory on both sides also ref_peak_mem_bytes and
-// mem_ratio_ours_over_ref. The reference's own records are appended with case "<case>/reference".
+// mem_ratio_ours_over_ref; with args.compile_reference the same against the reference's
+// torch.compile record, prefixed compiled_ref (compiled_ref_median_ms, speedup_vs_compiled_ref,
+// ...). The reference's own records are appended with case "<case>/reference".
 void run_reference(const std::string& case_name, const BenchArgs& args, const c10::Device& device, Report& report);
 
 }  // namespace chimera::bench

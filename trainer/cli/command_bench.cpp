@@ -10,7 +10,7 @@
 // --activation-checkpointing none|encoder|full sets train.activation_checkpointing (teacher-train,
 // student-train report it).
 // --reference (student-step, teacher-train, student-train) also runs bench/reference (PyTorch
-// eager) on the same sizes and adds our/their ratios.
+// eager) on the same sizes and adds our/their ratios; --compile-reference also its torch.compile twin.
 #include <exception>
 #include <functional>
 #include <iostream>
@@ -95,7 +95,8 @@ void add_bench_command(CommandSet& commands) {
         bench_args.peak_flops = knobs.peak_flops;
         bench_args.graph = !no_graph;
         bench_args.bf16_weights = !fp32_weights;
-        bench_args.reference = knobs.reference;
+        bench_args.reference = knobs.reference || knobs.compile_reference;
+        bench_args.compile_reference = knobs.compile_reference;
         bench_args.profile = knobs.profile;
         if (!checkpointing.empty()) bench_args.config.train.activation_checkpointing = checkpointing;
         if (bench_args.reference && name != "student-step" && name != "teacher-train" && name != "student-train") {
@@ -150,6 +151,8 @@ void add_bench_command(CommandSet& commands) {
                   "to this folder and a summary (GPU busy fraction, top kernels) into the record");
   sub->add_flag("--reference", knobs.reference,
                 "also time bench/reference (PyTorch eager, same sizes) and report our/their ratio");
+  sub->add_flag("--compile-reference", knobs.compile_reference,
+                "--reference and its torch.compile twin (reduce-overhead for student-step), compiled_ref_* fields");
 }
 
 }  // namespace chimera::cli
