@@ -79,6 +79,9 @@ distill:
   weight: 0.024
   rpe_reduction: sum
   queries: 0
+  # L_dist through a learned Linear on every slot: the slots lie in (-1, 1), B~ partly outside
+  # (docs/results/2026-12-22-cpu-memory-map: final L_dist 3.6x lower with it).
+  memory_map: linear
   teacher: cache
   teacher_checkpoint: runs/repro/teacher
   cache: runs/repro/cache
