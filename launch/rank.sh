@@ -13,7 +13,8 @@
 #          binds one GPU per task (--gpus-per-task / --gpu-bind), where each rank sees its own;
 #   4. copies stdout+stderr into CHIMERA_LOG_DIR/rank-<R>.log when CHIMERA_LOG_DIR is set
 #      (before step 2, so the world line and any refusal are in the rank's log), and
-#   5. exec's the command, so signals from srun/mpirun (USR1, TERM) reach Chimera itself, with
+#   5. sets OMP_NUM_THREADS when it is unset (the host's cores shared among its ranks), and
+#   6. exec's the command, so signals from srun/mpirun (USR1, TERM) reach Chimera itself, with
 #      SIGUSR1 *ignored*: a preemption signal that comes while the task is still starting (this
 #      script, the exec, loading LibTorch) is dropped instead of killing it; Chimera catches
 #      SIGUSR1 from its first instruction on (launch/signals.h) and the sbatch script sends it
@@ -30,7 +31,7 @@
 #   CHIMERA_GPUS_PER_TASK_BOUND=1  each task is bound to its own GPU by the scheduler
 #   CUDA_VISIBLE_DEVICES, SLURM_GPUS_PER_TASK, SLURM_STEP_GPUS, SLURM_JOB_GPUS: GPUs seen
 set -euo pipefail
-# SIGUSR1 ignored from here through the exec (step 5); inherited by the command.
+# SIGUSR1 ignored from here through the exec (step 6); inherited by the command.
 trap '' USR1
 
 if [ $# -eq 0 ]; then
@@ -94,8 +95,22 @@ if [ -n "${CHIMERA_LOG_DIR:-}" ]; then
   exec > >(trap '' USR1 TERM INT HUP; exec tee -a "${CHIMERA_LOG_DIR}/rank-${rank}.log") 2>&1
 fi
 
+# -- CPU threads ------------------------------------------------------------------------------
+# Ranks of one host share its cores: each one's intra-op pool sized for all of them makes their
+# spinning threads starve each other (30x slower steps seen on 2 cores). As torchrun does, an
+# unset OMP_NUM_THREADS becomes the cores this rank may use divided by the ranks sharing them;
+# a rank the launcher bound to its own cores (fewer than the host's) shares them with no one.
+if [ -z "${OMP_NUM_THREADS:-}" ]; then
+  cpus=$(nproc)
+  sharing=$local_size
+  [ "$cpus" -lt "$(nproc --all)" ] && sharing=1
+  OMP_NUM_THREADS=$((cpus / sharing))
+  [ "$OMP_NUM_THREADS" -lt 1 ] && OMP_NUM_THREADS=1
+  export OMP_NUM_THREADS
+fi
+
 echo "chimera world: launcher=${launcher} host=$(hostname -s) rank=${rank}/${size}" \
-  "local_rank=${local_rank}/${local_size} gpus=${gpus:-none}" \
+  "local_rank=${local_rank}/${local_size} gpus=${gpus:-none} omp_threads=${OMP_NUM_THREADS}" \
   "slurm_job=${SLURM_JOB_ID:-none} slurm_ntasks=${SLURM_NTASKS:-none}" \
   "restart=${SLURM_RESTART_COUNT:-0}"
 

@@ -189,6 +189,9 @@ chimera_slurm_stage() {
   case $launcher in
     srun)
       cmd=(srun --mpi="${CHIMERA_SRUN_MPI:-pmix}" --ntasks="${SLURM_NTASKS:-1}" --label)
+      # srun no longer inherits sbatch's --cpus-per-task (SLURM >= 22.05): without it each task
+      # is bound to one core, its loader threads included.
+      [ -n "${SLURM_CPUS_PER_TASK:-}" ] && cmd+=(--cpus-per-task="$SLURM_CPUS_PER_TASK")
       if [ -n "${CHIMERA_SRUN_ARGS:-}" ]; then
         local extra
         read -r -a extra <<<"$CHIMERA_SRUN_ARGS"

@@ -74,6 +74,25 @@ def test_rank_under_srun_reads_the_step_layout():
     assert "rank=3/4 local_rank=0/1" in p.stdout, p.stdout + p.stderr
 
 
+def test_ranks_of_one_host_share_its_cores_for_their_threads():
+    """As torchrun: an unset OMP_NUM_THREADS becomes this rank's cores / the ranks on its host
+    (all of them when the launcher bound the rank to fewer cores than the host has); a value the
+    user set is kept."""
+    cpus, host_cpus = len(os.sched_getaffinity(0)), os.cpu_count()
+    expected = cpus if cpus < host_cpus else max(1, cpus // 2)
+    layout = dict(OMPI_COMM_WORLD_RANK=1, OMPI_COMM_WORLD_SIZE=2, OMPI_COMM_WORLD_LOCAL_RANK=1,
+                  OMPI_COMM_WORLD_LOCAL_SIZE=2)
+    env = clean_env(**layout)
+    env.pop("OMP_NUM_THREADS", None)
+    p = subprocess.run([str(RANK_SH), "sh", "-c", "echo threads=$OMP_NUM_THREADS"], capture_output=True,
+                       text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    assert f"threads={expected}" in p.stdout and f"omp_threads={expected}" in p.stdout, p.stdout
+    p = subprocess.run([str(RANK_SH), "sh", "-c", "echo threads=$OMP_NUM_THREADS"], capture_output=True,
+                       text=True, env=clean_env(OMP_NUM_THREADS=3, **layout))
+    assert "threads=3" in p.stdout, p.stdout
+
+
 def test_ompi_wins_over_slurm_inside_an_allocation():
     p = rank(SLURM_JOB_ID=7, SLURM_NTASKS=2, SLURM_PROCID=0, OMPI_COMM_WORLD_RANK=1,
              OMPI_COMM_WORLD_SIZE=2, OMPI_COMM_WORLD_LOCAL_RANK=1, OMPI_COMM_WORLD_LOCAL_SIZE=2)

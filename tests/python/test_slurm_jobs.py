@@ -242,9 +242,13 @@ def test_two_task_job_completes_with_checkpoint(cluster, work):
     # The --time budget (5 min, minus the 60 s margin) reached Chimera as train.max_minutes.
     minutes = float(re.search(r"train\.max_minutes=([\d.]+)", log).group(1))
     assert 3.0 <= minutes <= 4.0, log
+    # sbatch's --cpus-per-task reaches the step (srun does not inherit it), and each task's
+    # intra-op threads fit its one core.
+    assert re.search(r"chimera sbatch: srun .*--cpus-per-task=1", log), log
     for r in (0, 1):
         text = rank_log(work, job, r)
         assert f"launcher=srun host=" in text and f"rank={r}/2 local_rank={r}/2" in text, text
+        assert "omp_threads=1" in text, text
     if PAYLOAD == "chimera":
         assert checkpoint_info(out)["world_size"] == 2
         assert f"max_minutes: {minutes:g}" in rank_log(work, job, 0)  # the resolved config
