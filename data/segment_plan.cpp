@@ -5,15 +5,25 @@
 #include <stdexcept>
 
 namespace chimera::data {
+namespace {
+
+// The shortest T on the stride grid: it must hold one stride per segment, or two ends would coincide.
+int64_t shortest(int64_t min_len, int64_t segments, int64_t stride) {
+  return std::max((min_len + stride - 1) / stride, segments) * stride;
+}
+
+}  // namespace
+
+bool SegmentPlan::fits(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride) {
+  return shortest(min_len, segments, stride) <= max_len;
+}
 
 SegmentPlan::SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride)
     : min_len_(min_len), max_len_(max_len), segments_(segments), stride_(stride) {
   if (segments <= 0 || stride <= 0 || min_len <= 0 || max_len < min_len) {
     throw std::invalid_argument("segment plan: need 0 < min_len <= max_len, segments > 0, stride > 0");
   }
-  // The shortest T must hold one stride per segment, or two ends would coincide.
-  const int64_t first = std::max((min_len + stride - 1) / stride, segments) * stride;
-  for (int64_t T = first; T <= max_len; T += stride) lengths_.push_back(T);
+  for (int64_t T = shortest(min_len, segments, stride); T <= max_len; T += stride) lengths_.push_back(T);
   if (lengths_.empty()) {
     throw std::invalid_argument("segment plan: no sequence length between distill.min_len=" + std::to_string(min_len) +
                                 " and distill.max_len=" + std::to_string(max_len) + " is a multiple of cache.stride=" +

@@ -26,6 +26,9 @@ class SegmentPlan {
  public:
   // Throws std::invalid_argument, naming the settings, when no T fits.
   SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride = 1);
+  // Whether valid settings (0 < min_len <= max_len, segments > 0, stride > 0) leave a T: a
+  // multiple of the stride in [min_len, max_len] with at least one stride per segment.
+  static bool fits(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride);
 
   // The sequence lengths T that can be drawn, ascending.
   const std::vector<int64_t>& lengths() const { return lengths_; }

@@ -77,6 +77,9 @@ TEST(SegmentPlan, RefusesSettingsThatLeaveNoLength) {
   EXPECT_THROW(SegmentPlan(8, 12, 4, 5), std::invalid_argument);  // 20 is the shortest T on the grid
   EXPECT_THROW(SegmentPlan(8, 7, 4, 1), std::invalid_argument);
   EXPECT_NO_THROW(SegmentPlan(8, 20, 4, 5));
+  EXPECT_FALSE(SegmentPlan::fits(8, 12, 4, 5));
+  EXPECT_TRUE(SegmentPlan::fits(8, 20, 4, 5));
+  EXPECT_TRUE(SegmentPlan::fits(50, 200, 4, 1));
 }
 
 }  // namespace

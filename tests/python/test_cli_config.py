@@ -69,6 +69,9 @@ def test_overrides_apply_in_order(chimera, configs):
         (["--config", "."], [".: is a directory, not a config file"]),
         (["model.teacher.timestep_index=relative"], ["model.teacher.timestep_index", "absolute|age"]),
         (["train.odometry_dropout=1"], ["train.odometry_dropout", "[0, 1)"]),
+        (["cache.stride=60"], ["cache.stride", "no sequence length", "distill.segments"]),
+        (["distill.memory_map=affine"], ["distill.memory_map", "auto|linear"]),
+        (["distill.rpe_reduction=max"], ["distill.rpe_reduction", "mean|sum"]),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(chimera, tmp_path, args, expected):

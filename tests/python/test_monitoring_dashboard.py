@@ -21,8 +21,8 @@ import pytest
 import yaml
 
 from external_tools import need_tools
-from test_monitoring_prometheus import (CHIMERA, MONITORING, SCRAPE_S, TINY, Prometheus, dashboard_exprs, free_port,
-                                        grafana_to_promql, pushed_samples, pushgateway, stop, wait_http)
+from test_monitoring_prometheus import (CHIMERA, MONITORING, TINY, dashboard_exprs, free_port, grafana_to_promql,
+                                        prometheus_config, pushed_samples, pushgateway, start_prometheus, stop)
 
 JOB = f"chimera-dash-{os.getpid()}"
 CRASH_JOB = f"chimera-dash-crash-{os.getpid()}"
@@ -47,20 +47,6 @@ def monitoring(sd_file, job=JOB, gateway=None):
     if gateway:
         args += [f"monitoring.pushgateway={gateway}", "monitoring.push_every_s=0.2"]
     return args
-
-
-def prometheus_config(tmp, sd_dir, gateway):
-    """The shipped scrape config with test intervals, our SD folder and Pushgateway."""
-    cfg = yaml.safe_load((MONITORING / "prometheus" / "prometheus.yml").read_text())
-    cfg["global"].update(scrape_interval=f"{SCRAPE_S}s", scrape_timeout=f"{SCRAPE_S}s",
-                         evaluation_interval=f"{SCRAPE_S}s")
-    cfg["rule_files"] = [str(MONITORING / "prometheus" / f) for f in cfg["rule_files"]]
-    jobs = {j["job_name"]: j for j in cfg["scrape_configs"]}
-    jobs["chimera"]["file_sd_configs"][0].update(files=[str(sd_dir / "*.json")], refresh_interval="1s")
-    jobs["chimera-pushgateway"]["static_configs"] = [{"targets": [gateway]}]
-    path = tmp / "prometheus.yml"
-    path.write_text(yaml.safe_dump(cfg))
-    return path
 
 
 def wait_until(what, predicate, timeout=180, proc=None, log=None):
@@ -99,14 +85,7 @@ def runs():
             chimera(tmp, "simulate", "--config", TINY, "data.split=train")
             chimera(tmp, "simulate", "--config", TINY, "data.split=test")
             chimera(tmp, "train-teacher", "--config", TINY, "train.steps=2", "train.out=teacher")
-            prom_port = free_port()
-            prom_proc = subprocess.Popen(
-                ["prometheus", f"--config.file={prometheus_config(tmp, sd_dir, gateway)}",
-                 f"--storage.tsdb.path={tmp / 'data'}", f"--web.listen-address=127.0.0.1:{prom_port}",
-                 "--log.level=warn"],
-                stdout=open(tmp / "prometheus.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
-            prom = Prometheus(prom_port)
-            wait_http(f"{prom.url}/-/ready", prom_proc, "prometheus")
+            prom_proc, prom = start_prometheus(tmp, prometheus_config(tmp, sd_dir, gateway))
 
             # Short stages push; each ends cleanly and takes its SD targets down.
             chimera(tmp, "build-cache", "--config", TINY, "distill.teacher_checkpoint=teacher", "cache.out=cache",

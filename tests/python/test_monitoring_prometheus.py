@@ -166,21 +166,39 @@ class Prometheus:
         return self.api("query", **params)["result"]
 
 
-def prometheus_config(tmp, sd_dir):
-    """The shipped scrape config, with test intervals and paths."""
+def prometheus_config(tmp, sd_dir, gateway=None):
+    """The shipped scrape config, with test intervals and paths: the chimera job reading our SD
+    folder, and the Pushgateway job pointed at `gateway` (without one the job is left out: its
+    copies of the pushed series would double them)."""
     cfg = yaml.safe_load((MONITORING / "prometheus" / "prometheus.yml").read_text())
     cfg["global"].update(scrape_interval=f"{SCRAPE_S}s", scrape_timeout=f"{SCRAPE_S}s",
                          evaluation_interval=f"{SCRAPE_S}s")
     cfg["rule_files"] = [str(MONITORING / "prometheus" / f) for f in cfg["rule_files"]]
-    jobs = [j for j in cfg["scrape_configs"] if j["job_name"] == "chimera"]
-    assert jobs, "prometheus.yml lost its chimera job"
-    for sd in jobs[0]["file_sd_configs"]:
+    jobs = {j["job_name"]: j for j in cfg["scrape_configs"]}
+    assert "chimera" in jobs, "prometheus.yml lost its chimera job"
+    for sd in jobs["chimera"]["file_sd_configs"]:
         sd["files"] = [str(sd_dir / "*.json")]
         sd["refresh_interval"] = "1s"
-    cfg["scrape_configs"] = jobs  # no Pushgateway here: its copies would double the series
+    if gateway:
+        jobs["chimera-pushgateway"]["static_configs"] = [{"targets": [gateway]}]
+        cfg["scrape_configs"] = [jobs["chimera"], jobs["chimera-pushgateway"]]
+    else:
+        cfg["scrape_configs"] = [jobs["chimera"]]
     path = tmp / "prometheus.yml"
     path.write_text(yaml.safe_dump(cfg))
     return path
+
+
+def start_prometheus(tmp, config):
+    """A real Prometheus on a free loopback port with its data in tmp; (process, client) once ready."""
+    port = free_port()
+    proc = subprocess.Popen(
+        ["prometheus", f"--config.file={config}", f"--storage.tsdb.path={tmp / 'data'}",
+         f"--web.listen-address=127.0.0.1:{port}", "--log.level=warn"],
+        stdout=open(tmp / "prometheus.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
+    prom = Prometheus(port)
+    wait_http(f"{prom.url}/-/ready", proc, "prometheus")
+    return proc, prom
 
 
 def wait_for_samples(prom, job, job_proc, log, min_samples=4, timeout=45):
@@ -231,14 +249,7 @@ def run():
         sim = subprocess.run([CHIMERA, "simulate", "--config", str(TINY), "data.split=train"], cwd=tmp,
                              capture_output=True, text=True, timeout=120)
         assert sim.returncode == 0, sim.stdout[-2000:] + sim.stderr[-2000:]
-        prom_port = free_port()
-        prom_proc = subprocess.Popen(
-            ["prometheus", f"--config.file={prometheus_config(tmp, sd_dir)}",
-             f"--storage.tsdb.path={tmp / 'data'}", f"--web.listen-address=127.0.0.1:{prom_port}",
-             "--log.level=warn"],
-            stdout=open(tmp / "prometheus.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
-        prom = Prometheus(prom_port)
-        wait_http(f"{prom.url}/-/ready", prom_proc, "prometheus")
+        prom_proc, prom = start_prometheus(tmp, prometheus_config(tmp, sd_dir))
 
         sd_file, stand_in_sd = sd_dir / f"{JOB}.json", sd_dir / f"{STAND_IN_JOB}.json"
         job_log, stand_in_log = tmp / "job.log", tmp / "stand_in.log"

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "launch/local_communicator.h"
+#include "trainer/bench/random_steps.h"
 #include "trainer/config/config.h"
 #include "trainer/distill_stage.h"
 #include "trainer/model_factory.h"
@@ -13,26 +14,8 @@ namespace {
 // sample 1 has 2 (the rest padding).
 data::Batch batch_with_padding(int64_t T, int64_t S) {
   torch::manual_seed(3);
-  const int64_t B = 2, Q = 4;
-  data::Batch batch;
-  batch.length = T;
-  batch.rgb = torch::randint(0, 256, {B, T, S, S, 3}, torch::kUInt8);
-  batch.odometry = torch::zeros({B, T, 7});
-  batch.odometry.select(2, 3).fill_(1.0);
-  batch.poses = batch.odometry.clone();
-  batch.episodes = {0, 1};
-  batch.starts = {0, 0};
-  data::QuerySet q;
-  q.step = T - 1;
-  q.images = torch::randint(0, 256, {B, Q, S, S, 3}, torch::kUInt8);
-  q.translation = torch::randn({B, Q, 3});
-  q.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
-  q.is_alt = torch::zeros({B, Q}, torch::kBool);
-  q.valid = torch::ones({B, Q}, torch::kBool);
-  q.valid[1].narrow(0, 2, 2).fill_(false);
-  q.frame_index = torch::full({B, Q}, -1, torch::kInt64);
-  batch.queries.push_back(q);
-  batch.segment_ends = {T};
+  data::Batch batch = bench::synthetic_batch(2, T, {T}, S, 4);
+  batch.queries[0].valid[1].narrow(0, 2, 2).fill_(false);
   return batch;
 }
 

@@ -15,6 +15,7 @@
 #include "trainer/bench/bench_cache.h"
 
 #include "trainer/bench/bench_util.h"
+#include "trainer/bench/random_steps.h"
 
 #include <torch/torch.h>
 
@@ -27,6 +28,7 @@
 #include "checkpoints/durable_file.h"
 #include "checkpoints/sha256.h"
 #include "data/image_norm.h"
+#include "data/segment_plan.h"
 #include "launch/world.h"
 #include "models/model_stats.h"
 #include "trainer/cache/cache_manifest.h"
@@ -36,41 +38,12 @@
 #include "trainer/distill_stage.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
-#include "data/segment_plan.h"
 #include "trainer/teacher_targets.h"
 
 namespace chimera::bench {
 namespace {
 
 namespace fs = std::filesystem;
-
-// A batch as data::BatchBuilder makes it for the distiller (random pixels and poses).
-data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q) {
-  data::Batch batch;
-  batch.length = T;
-  batch.rgb = torch::randint(0, 256, {B, T, S, S, 3}, torch::kUInt8);
-  batch.odometry = torch::zeros({B, T, 7});
-  batch.odometry.select(2, 3).fill_(1.0);  // identity quaternion (w, x, y, z)
-  batch.odometry.select(2, 0).narrow(1, 1, T - 1).fill_(0.1);
-  batch.poses = batch.odometry.clone();
-  for (int64_t b = 0; b < B; ++b) {
-    batch.episodes.push_back(b);
-    batch.starts.push_back(0);
-  }
-  for (int64_t end : ends) {
-    data::QuerySet q;
-    q.step = end - 1;
-    q.images = torch::randint(0, 256, {B, Q, S, S, 3}, torch::kUInt8);
-    q.translation = torch::randn({B, Q, 3});
-    q.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
-    q.is_alt = torch::zeros({B, Q}, torch::kBool);
-    q.valid = torch::ones({B, Q}, torch::kBool);
-    q.frame_index = torch::full({B, Q}, -1, torch::kInt64);
-    batch.queries.push_back(std::move(q));
-  }
-  batch.segment_ends = ends;
-  return batch;
-}
 
 // A one-shard cache of random targets for episodes 0..B-1 at `ends` (no identity: opened unchecked).
 void write_random_cache(const fs::path& dir, int64_t B, const std::vector<int64_t>& ends, int64_t slots, int64_t dim,

@@ -68,4 +68,31 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   };
 }
 
+data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q) {
+  data::Batch batch;
+  batch.length = T;
+  batch.rgb = torch::randint(0, 256, {B, T, S, S, 3}, torch::kUInt8);
+  batch.odometry = torch::zeros({B, T, 7});
+  batch.odometry.select(2, 3).fill_(1.0);  // identity quaternion (w, x, y, z)
+  batch.odometry.select(2, 0).narrow(1, 1, T - 1).fill_(0.1);
+  batch.poses = batch.odometry.clone();
+  for (int64_t b = 0; b < B; ++b) {
+    batch.episodes.push_back(b);
+    batch.starts.push_back(0);
+  }
+  for (int64_t end : ends) {
+    data::QuerySet q;
+    q.step = end - 1;
+    q.images = torch::randint(0, 256, {B, Q, S, S, 3}, torch::kUInt8);
+    q.translation = torch::randn({B, Q, 3});
+    q.rotation = torch::eye(3).expand({B, Q, 3, 3}).clone();
+    q.is_alt = torch::zeros({B, Q}, torch::kBool);
+    q.valid = torch::ones({B, Q}, torch::kBool);
+    q.frame_index = torch::full({B, Q}, -1, torch::kInt64);
+    batch.queries.push_back(std::move(q));
+  }
+  batch.segment_ends = ends;
+  return batch;
+}
+
 }  // namespace chimera::bench

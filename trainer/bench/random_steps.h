@@ -4,6 +4,7 @@
 // scaling-dp). Inputs are drawn once when the closure is made; every call reuses them.
 #include <functional>
 
+#include "data/batch.h"
 #include "trainer/config/config.h"
 #include "models/student_model.h"
 #include "models/teacher_model.h"
@@ -28,5 +29,9 @@ std::function<torch::Tensor(trainer::GradReducer* reducer)> random_student_step(
                                                                                 const config::Config& config,
                                                                                 const c10::Device& device, int64_t b,
                                                                                 int64_t t, int64_t queries);
+
+// A batch as data::BatchBuilder makes it for the distiller, on the host: B samples of T frames
+// (random pixels, odometry of 10 cm steps), Q valid random queries at each of `ends` (S: side).
+data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q);
 
 }  // namespace chimera::bench

@@ -383,19 +383,16 @@ void Config::validate() const {
                                   "must be 0 or <= distill.max_len", distill.bptt);
   root.section("optim").require(optim.warmup_epochs < static_cast<double>(train.epochs), "warmup_epochs",
                                 "must be < train.epochs", optim.warmup_epochs);
-  // The segment plan (data/segment_plan.h) decides which settings leave a sequence length.
+  // The segment plan (data/segment_plan.h) decides which settings leave a sequence length (the
+  // other checks above report settings it cannot judge).
   const bool plan_inputs_valid = cache.stride > 0 && distill.segments > 0 && distill.min_len > 0 &&
                                  distill.max_len >= distill.min_len;
-  bool plan_has_lengths = true;
-  try {
-    if (plan_inputs_valid) data::SegmentPlan(distill.min_len, distill.max_len, distill.segments, cache.stride);
-  } catch (const std::invalid_argument&) {
-    plan_has_lengths = false;
-  }
-  root.section("cache").require(plan_has_lengths, "stride",
-                                "leaves no sequence length in [distill.min_len, distill.max_len] that is a multiple "
-                                "of it with at least one stride per segment (distill.segments)",
-                                cache.stride);
+  root.section("cache").require(
+      !plan_inputs_valid || data::SegmentPlan::fits(distill.min_len, distill.max_len, distill.segments, cache.stride),
+      "stride",
+      "leaves no sequence length in [distill.min_len, distill.max_len] that is a multiple of it with at least one "
+      "stride per segment (distill.segments)",
+      cache.stride);
 }
 
 }  // namespace chimera::config
