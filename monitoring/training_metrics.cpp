@@ -148,6 +148,20 @@ TrainingMetrics::TrainingMetrics(std::shared_ptr<prometheus::Registry> registry,
                          "Mem-RPE accuracy (0..1) by model, threshold "
                          "(1m_10deg|1m_90deg|2m_90deg) and sequence length",
                          constant, r);
+  validation_accuracy_family_ =
+      &family(BuildGauge(), "chimera_validation_accuracy",
+              "Held-out accuracy (0..1) of the model being trained, by "
+              "threshold, at the last validation",
+              constant, r);
+  validation_loss_ =
+      &family(BuildGauge(), "chimera_validation_rpe_loss",
+              "Held-out L_RPE of the model being trained at the last validation",
+              constant, r)
+           .Add({});
+  validation_step_ =
+      &family(BuildGauge(), "chimera_validation_step",
+              "Optimizer step of the last validation", constant, r)
+           .Add({});
   push_failures_ = &family(BuildCounter(), "chimera_pushgateway_failures_total",
                            "Failed Pushgateway pushes", constant, r)
                         .Add({});
@@ -298,6 +312,16 @@ void TrainingMetrics::set_eval_accuracy(const std::string &model,
              {"threshold", threshold},
              {"seq_len", std::to_string(seq_len)}})
       .Set(accuracy);
+}
+
+void TrainingMetrics::set_validation(
+    int64_t step, double rpe_loss,
+    const std::map<std::string, double> &accuracy) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto &[threshold, value] : accuracy)
+    validation_accuracy_family_->Add({{"threshold", threshold}}).Set(value);
+  validation_loss_->Set(rpe_loss);
+  validation_step_->Set(static_cast<double>(step));
 }
 
 void TrainingMetrics::on_push_failure() { push_failures_->Increment(); }

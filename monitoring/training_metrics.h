@@ -61,6 +61,10 @@ public:
   // low-cardinality). accuracy: a fraction in [0, 1].
   void set_eval_accuracy(const std::string &model, const std::string &threshold,
                          int64_t seq_len, double accuracy);
+  // A validation during training (trainer/validation_curve.h) at optimizer step
+  // `step`: rpe_loss, and accuracy by threshold (as set_eval_accuracy, 0..1).
+  void set_validation(int64_t step, double rpe_loss,
+                      const std::map<std::string, double> &accuracy);
   // The process ended cleanly: chimera_run_finished_timestamp_seconds{outcome}
   // appears, and the alert rules leave this rank's series alone.
   void on_run_end(RunEnd end);
@@ -109,6 +113,9 @@ private:
   prometheus::Gauge *last_progress_ = nullptr;
   prometheus::Gauge *start_time_ = nullptr;
   prometheus::Family<prometheus::Gauge> *eval_family_ = nullptr;
+  prometheus::Family<prometheus::Gauge> *validation_accuracy_family_ = nullptr;
+  prometheus::Gauge *validation_loss_ = nullptr;
+  prometheus::Gauge *validation_step_ = nullptr;
   prometheus::Counter *push_failures_ = nullptr;
   prometheus::Gauge *run_step_ = nullptr;
   prometheus::Gauge *run_steps_planned_ = nullptr;

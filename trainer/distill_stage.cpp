@@ -9,6 +9,7 @@
 #include "models/losses.h"
 #include "models/student_update_graph.h"
 #include "trainer/autocast.h"
+#include "trainer/eval/validation.h"
 #include "trainer/cache/cached_teacher_targets.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
@@ -41,6 +42,14 @@ std::vector<double> rpe_segment_scales(const std::string& reduction, const data:
   std::vector<double> scales;
   for (const auto& v : valid) scales.push_back(v.sum().item<double>() / static_cast<double>(v.size(0)));
   return scales;
+}
+
+// The progress lines' prefix: "chimera" | "kinaema" | the memory kind ("gru"; "gru-distilled" with λ > 0).
+std::string progress_name(const config::Config& config) {
+  const bool distilled = effective_distill_weight(config) > 0;
+  const std::string& kind = config.model.student.kind;
+  if (kind == "kinaema") return distilled ? "chimera" : "kinaema";
+  return distilled ? kind + "-distilled" : kind;
 }
 
 }  // namespace
@@ -123,7 +132,10 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   StepOutput out;
   out.loss = (rpe_sum + ctx.weight * dist_sum).detach();
   out.components = {{"rpe", rpe_sum}};
-  if (distill) out.components["dist"] = dist_sum;
+  if (distill) {
+    out.components["dist"] = dist_sum;
+    out.components["λ·dist"] = ctx.weight * dist_sum;  // the share of the loss: loss = rpe + λ·dist
+  }
   out.sequences = batch_size;
   out.frames = batch_size * batch.length;
   return out;
@@ -151,8 +163,14 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   }
 
   SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps};
+  setup.log_name = progress_name(config);  // Chimera and Kinaema runs side by side read apart
+  setup.log_components = {"rpe", "λ·dist"};  // loss = rpe + λ·dist; the raw L_dist is in the metrics
   TrainingSession session(config, setup, *student, "student");
   if (cached) cached->set_metrics(session.metrics());
+  if (config.validation.every_steps > 0) {
+    session.set_validation(make_validation(config, live_student(student, config, device, rollout_in_bf16(config, device)),
+                                           config.distill.max_len, device, session.communicator()));
+  }
   prepare_run_dir(config, run_dir, options.print_config);
 
   const data::SamplerState start = resume_with_sampler(session);
@@ -203,7 +221,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
       },
       [&](checkpoints::SaveRequest& request) { save_sampler(ahead ? ahead_state : loader.state(), request); });
   if (teacher && session.is_rank0() && !teacher->summary().empty()) {
-    std::cout << "[distill] " << teacher->summary() << "\n";
+    std::cout << "[" << progress_name(config) << "] " << teacher->summary() << "\n";
   }
   return outcome == TrainingSession::Outcome::kFinished ? 0 : kRequeueExitCode;
 }

@@ -12,7 +12,8 @@ void prepare_run_dir(const config::Config& config, const std::filesystem::path& 
     std::filesystem::create_directories(run_dir);
     const std::string text = config::to_yaml(config);
     std::ofstream(run_dir / "config.yaml") << text;
-    if (print) std::cout << "# resolved config (also in " << (run_dir / "config.yaml").string() << ")\n" << text;
+    // The path, not the ~180 lines: a requeued job restarts many times (`chimera config print` shows it).
+    if (print) std::cout << "config: the resolved settings are in " << (run_dir / "config.yaml").string() << "\n";
   });
 }
 

@@ -1,5 +1,9 @@
 #include "trainer/simulate_stage.h"
 
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+
 #include <iostream>
 
 namespace chimera::trainer {
@@ -38,7 +42,23 @@ data::SimulateResult run_simulation(const config::Config& config) {
   std::cout << "simulate: " << options.episodes << " " << options.split << " episodes x " << options.episode.length
             << " steps (+" << options.episode.alt_count << " alternative views), " << options.episode.camera.image_size
             << "px -> " << options.out << std::endl;
-  auto result = data::simulate_split(options);
+  // A line at every tenth of the episodes, at most one per 5 s: rate and ETA of a long split.
+  const auto start = std::chrono::steady_clock::now();
+  double last_print = -1e9;
+  int64_t last_tenth = 0;
+  auto progress = [&](int64_t done, int64_t total) {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const int64_t tenth = 10 * done / std::max<int64_t>(total, 1);
+    if (done == total || tenth == last_tenth || elapsed - last_print < 5.0) return;
+    last_tenth = tenth;
+    last_print = elapsed;
+    const double rate = static_cast<double>(done) / std::max(elapsed, 1e-9);
+    std::printf("simulate: %lld/%lld episodes (%lld %%), %.3g episodes/s, eta %.0f s\n", static_cast<long long>(done),
+                static_cast<long long>(total), static_cast<long long>(100 * done / total), rate,
+                static_cast<double>(total - done) / rate);
+    std::fflush(stdout);
+  };
+  auto result = data::simulate_split(options, progress);
   std::cout << "simulate: wrote " << result.path << " (" << result.frames << " frames in " << result.seconds
             << " s, data sha256 " << result.manifest.value("data_sha256", "") << ")" << std::endl;
   return result;

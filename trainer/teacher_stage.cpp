@@ -6,6 +6,7 @@
 #include "data/image_norm.h"
 #include "models/losses.h"
 #include "trainer/autocast.h"
+#include "trainer/eval/validation.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
 #include "trainer/sample_rng.h"
@@ -33,6 +34,10 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps};
   teacher->to(training_device(config.train));  // before the session's reducer hooks it
   TrainingSession session(config, setup, *teacher, "teacher");
+  if (config.validation.every_steps > 0) {
+    session.set_validation(make_validation(config, live_teacher(teacher, config, config.train.max_len),
+                                           config.train.max_len, session.device(), session.communicator()));
+  }
   prepare_run_dir(config, run_dir, options.print_config);
 
   const data::SamplerState start = resume_with_sampler(session);

@@ -8,7 +8,7 @@
 namespace chimera::trainer {
 
 struct StageOptions {
-  bool print_config = true;  // rank 0 prints the resolved config at start
+  bool print_config = true;  // rank 0 says where the resolved config is written (RUN/config.yaml)
 };
 
 // The teacher's batches: T ~ U[train.min_len, train.max_len] after its length curriculum,

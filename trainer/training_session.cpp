@@ -2,6 +2,7 @@
 
 #include <torch/torch.h>
 
+#include <cstdio>
 #include <iostream>
 
 #ifdef CHIMERA_HAS_CUDA
@@ -11,11 +12,13 @@
 
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/checkpointer.h"
+#include "checkpoints/folder_lock.h"
 #include "launch/signals.h"
 #include "launch/world.h"
 #include "models/attention.h"
 #include "monitoring/monitor.h"
 #include "trainer/config/config_diff.h"
+#include "trainer/eval/accuracy.h"
 #include "trainer/fused_adamw.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/host_readback.h"
@@ -92,6 +95,12 @@ std::unique_ptr<monitoring::Monitor> start_monitor(const config::Config& config,
     endpoints.emplace_back(reinterpret_cast<const char*>(gathered[r].contiguous().data_ptr<uint8_t>()));
   }
   monitor->publish_targets(endpoints);
+  if (comm.rank() == 0) {
+    std::string listed;
+    for (const auto& endpoint : endpoints)
+      if (!endpoint.empty()) listed += (listed.empty() ? "" : ", ") + endpoint;
+    if (!listed.empty()) std::cout << "monitoring: /metrics served at " << listed << "\n";
+  }
   return monitor;
 }
 
@@ -135,6 +144,7 @@ TrainingSession::TrainingSession(const config::Config& config, SessionSetup setu
   optimizer_ = make_adamw(module_, config.optim);
   reducer_ = std::make_unique<GradReducer>(module_, comm_, GradReducerOptions::from_config(config.distributed));
 
+  if (is_rank0()) lock_ = std::make_unique<checkpoints::FolderLock>(setup_.run_dir, "run folder");
   checkpoints::CheckpointerOptions checkpoint_options;
   checkpoint_options.run_dir = setup_.run_dir;
   checkpoint_options.keep = config.checkpoint.keep;
@@ -142,7 +152,14 @@ TrainingSession::TrainingSession(const config::Config& config, SessionSetup setu
   checkpointer_ = std::make_unique<checkpoints::Checkpointer>(checkpoint_options, collective_over(cpu_comm_));
 
   monitor_ = start_monitor(config, *cpu_comm_, setup_.stage, config.checkpoint.every_steps);
-  progress_ = std::make_unique<ProgressLog>(setup_.stage, budget_.total_steps, config.train.log_every, is_rank0());
+  ProgressOptions progress;
+  progress.stage = progress_name();
+  progress.total_steps = budget_.total_steps;
+  progress.log_every = config.train.log_every;
+  progress.enabled = is_rank0();
+  progress.stop_after_s = 60.0 * config.train.max_minutes;
+  progress.shown_components = setup_.log_components;
+  progress_ = std::make_unique<ProgressLog>(progress);
 }
 
 TrainingSession::~TrainingSession() = default;
@@ -170,7 +187,7 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   checkpoint->rank_state(rank()).rng.restore();
   start_step_ = checkpoint->step();
   if (is_rank0()) {
-    std::cout << "[" << setup_.stage << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
+    std::cout << "[" << progress_name() << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
               << resumed_config_note(stored, config_) << "\n";
   }
   return checkpoint;
@@ -239,6 +256,43 @@ void TrainingSession::resolve(PendingStep& pending) {
   }
 }
 
+bool TrainingSession::validate(int64_t steps_done) {
+    module_.eval();
+  const ValidationPoint point = validate_(steps_done);
+  module_.train();
+  bool plateau = false;
+  if (curve_) {
+    curve_->add(point);
+    plateau = curve_->plateaued();
+    const ValidationPoint& best = *curve_->best();
+    const std::string& metric = curve_->metric();
+    char line[256];
+    std::snprintf(line, sizeof line, "[%s] validation @%lld: L_RPE %.4g | 1m/10 %.1f 1m/90 %.1f 2m/90 %.1f %% | best %s %.4g @%lld",
+                  progress_name().c_str(), static_cast<long long>(steps_done), point.rpe_loss, point.accuracy[0],
+                  point.accuracy[1], point.accuracy[2], metric.c_str(), best.metric(metric),
+                  static_cast<long long>(best.step));
+    std::string text = line;
+    if (config_.validation.patience > 0)
+      text += " (" + std::to_string(curve_->since_best()) + "/" + std::to_string(config_.validation.patience) + ")";
+    progress_->note(text);
+  }
+  if (monitor_) {
+    std::map<std::string, double> accuracy;
+    for (size_t k = 0; k < kThresholds.size(); ++k) accuracy[kThresholds[k].name] = point.accuracy[k] / 100.0;
+    monitor_->metrics().set_validation(steps_done, point.rpe_loss, accuracy);
+  }
+  return launch::any_rank_flagged(*cpu_comm_, plateau);
+}
+
+std::string TrainingSession::plateau_note() const {
+  if (!curve_ || !curve_->best()) return "";
+  const ValidationPoint& best = *curve_->best();
+  char note[128];
+  std::snprintf(note, sizeof note, "best validation %s %.4g at step %lld", curve_->metric().c_str(),
+                best.metric(curve_->metric()), static_cast<long long>(best.step));
+  return note;
+}
+
 TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int64_t step)>& compute,
                                               const std::function<void(checkpoints::SaveRequest&)>& add_state) {
   reducer_->broadcast_parameters();
@@ -251,7 +305,16 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
     if (pending) resolve(*pending);
     pending.reset();
   };
-  for (int64_t step = start_step_; step < budget_.total_steps; ++step) {
+  bool plateau = false;
+  if (validation_on()) {
+    if (is_rank0()) {
+      curve_ = std::make_unique<ValidationCurve>(setup_.run_dir / "validation.jsonl", config_.validation.metric,
+                                                 config_.validation.patience, config_.validation.min_delta,
+                                                 start_step_);
+    }
+    plateau = launch::any_rank_flagged(*cpu_comm_, curve_ && curve_->plateaued());  // a finished early stop
+  }
+  for (int64_t step = start_step_; step < budget_.total_steps && !plateau; ++step) {
     const auto step_start = std::chrono::steady_clock::now();
     schedule_->apply(*optimizer_, step);
     StepOutput out = compute(step);
@@ -294,11 +357,15 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
     // Ranks see signals and the clock at different moments: agree first.
     const bool stop = launch::any_rank_flagged(*cpu_comm_, launch::stop_requested() || time_is_up());
     const bool last = done == budget_.total_steps;
-    if (stop || last || done % config_.checkpoint.every_steps == 0) {
+    if (validation_on() && (last || done % config_.validation.every_steps == 0)) {
+      settle();  // its progress line first
+      plateau = validate(done);
+    }
+    if (stop || last || plateau || done % config_.checkpoint.every_steps == 0) {
       settle();  // the checkpoint holds the step counts as they end up
       save(done, add_state);
     }
-    if (stop && !last) {
+    if (stop && !last && !plateau) {
       outcome = Outcome::kStopped;
       break;
     }
@@ -308,9 +375,12 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
   if (monitor_) {
     monitor_->end_run(outcome == Outcome::kFinished ? monitoring::RunEnd::kComplete : monitoring::RunEnd::kRequeue);
   }
-  progress_->finish(outcome == Outcome::kFinished
-                        ? "finished " + std::to_string(budget_.total_steps) + " steps"
-                        : "stopped with a checkpoint; resume with checkpoint.resume=auto");
+  if (plateau) {
+    progress_->finish("stopped at the validation plateau (" + plateau_note() + ")");
+  } else {
+    progress_->finish(outcome == Outcome::kFinished ? "finished " + std::to_string(budget_.total_steps) + " steps"
+                                                    : "stopped with a checkpoint; resume with checkpoint.resume=auto");
+  }
   return outcome;
 }
 

@@ -17,7 +17,10 @@
 // during the next step (HostReadback), for the progress line and Prometheus metrics; checkpoint
 // every `checkpoint.every_steps`, at the end, and when any rank got SIGTERM /
 // SIGUSR1 or `train.max_minutes` ran out — then run() returns kStopped and the
-// CLI exits with kRequeueExitCode so a SLURM script requeues the job.
+// CLI exits with kRequeueExitCode so a SLURM script requeues the job. With a validation
+// (set_validation, validation.every_steps > 0): the held-out curve in RUN/validation.jsonl every
+// that many steps and at the end, and with validation.patience a checkpointed, finished stop at its
+// plateau (trainer/validation_curve.h), which a rerun with checkpoint.resume=auto keeps.
 #include <chrono>
 #include <filesystem>
 #include <functional>
@@ -25,6 +28,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <torch/nn/module.h>
 
@@ -36,9 +40,11 @@
 #include "trainer/lr_schedule.h"
 #include "trainer/progress_log.h"
 #include "trainer/step_budget.h"
+#include "trainer/validation_curve.h"
 
 namespace chimera::checkpoints {
 class Checkpointer;
+class FolderLock;
 }
 namespace chimera::monitoring {
 class Monitor;
@@ -78,11 +84,13 @@ struct StepOutput {
 };
 
 struct SessionSetup {
-  std::string stage;  // teacher | distill (metrics label and log prefix)
+  std::string stage;  // teacher | distill | pretrain (the metrics' stage label)
   std::filesystem::path run_dir;
   int64_t train_episodes = 0;  // size of the training set (for epochs -> steps)
   int64_t epochs = 1;
   int64_t steps = 0;  // > 0 overrides epochs
+  std::string log_name;  // the progress lines' prefix, e.g. chimera | kinaema ("" = stage)
+  std::vector<std::string> log_components;  // the loss components the progress line shows ({} = all)
 };
 
 class TrainingSession {
@@ -97,6 +105,10 @@ class TrainingSession {
   // Restores model, optimizer, step and this rank's RNG from checkpoint.resume;
   // returns the checkpoint (for the stage's own state) or nothing on a fresh start.
   std::optional<checkpoints::Checkpoint> resume();
+
+  // `validate` runs on every rank with the module in eval mode and returns the same point on each
+  // (trainer/eval/validation.h); ignored when validation.every_steps is 0.
+  void set_validation(std::function<ValidationPoint(int64_t step)> validate) { validate_ = std::move(validate); }
 
   Outcome run(const std::function<StepOutput(int64_t step)>& compute,
               const std::function<void(checkpoints::SaveRequest&)>& add_state = {});
@@ -121,6 +133,12 @@ class TrainingSession {
   // Reads a step's numbers (loss, components, grad norm, skip flag), undoes the optimizer's step
   // count when the device skipped it, logs it and updates the metrics.
   void resolve(PendingStep& pending);
+  // Validates after `steps_done` steps, records the point (rank 0) and returns whether every rank
+  // agrees the curve has reached its plateau.
+  bool validate(int64_t steps_done);
+  const std::string& progress_name() const { return setup_.log_name.empty() ? setup_.stage : setup_.log_name; }
+  std::string plateau_note() const;  // "best validation rpe_loss 0.41 at step 600"
+  bool validation_on() const { return validate_ && config_.validation.every_steps > 0; }
 
   const config::Config& config_;
   SessionSetup setup_;
@@ -133,10 +151,13 @@ class TrainingSession {
   StepBudget budget_;
   std::unique_ptr<CosineSchedule> schedule_;
   std::unique_ptr<GradReducer> reducer_;
+  std::unique_ptr<checkpoints::FolderLock> lock_;  // rank 0: one process per run folder
   std::unique_ptr<checkpoints::Checkpointer> checkpointer_;
   std::unique_ptr<monitoring::Monitor> monitor_;
   std::unique_ptr<ProgressLog> progress_;
   BadStepGuard guard_;
+  std::function<ValidationPoint(int64_t step)> validate_;
+  std::unique_ptr<ValidationCurve> curve_;  // rank 0, while validating
   int64_t start_step_ = 0;
   std::chrono::steady_clock::time_point started_;
 };

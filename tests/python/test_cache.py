@@ -158,6 +158,49 @@ def test_an_error_on_one_rank_ends_the_whole_build_at_once_naming_the_rank(work)
     assert not (out / "manifest.yaml").exists()  # not a cache: `cache verify` and distill refuse it
 
 
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_max_minutes_stops_at_a_chunk_with_the_requeue_code_and_the_rerun_completes(work, ranks):
+    """train.max_minutes (which the sbatch wrapper passes) ends the build at a chunk boundary with
+    exit 75 on every rank, none left waiting in the merge; the rerun ends with the uninterrupted cache."""
+    if ranks > 1 and MPIRUN is None:
+        pytest.skip("mpirun not installed")
+    out = work / f"runs/cache-max-minutes-{ranks}"
+    stopped = build(work, out, "cache.commit_episodes=1", "train.max_minutes=0.0001", ok=False, ranks=ranks)
+    assert stopped.returncode == 75, stopped.stdout[-3000:] + stopped.stderr[-3000:]
+    assert "stopped after committing chunk 0; run again to resume" in stopped.stdout, stopped.stdout
+    assert not (out / "manifest.yaml").exists()
+    resumed = build(work, out, "cache.commit_episodes=1", ranks=ranks)
+    assert "already committed, not recomputed" in resumed.stdout, resumed.stdout
+    shards = sorted(out.glob("shard-*.h5"))
+    assert len(shards) == ranks
+    single = targets_by_key([work / "runs/cache" / SHARD1])
+    union = targets_by_key(shards)
+    assert union.keys() == single.keys()
+    assert max(float(np.abs(union[k] - single[k]).max()) for k in single) == 0.0
+
+
+def test_a_second_build_into_the_same_folder_is_refused_naming_the_first(work):
+    out = work / "runs/cache-locked"
+    proc = subprocess.Popen([CHIMERA_BIN, "build-cache", "--config", str(TINY), "distill.teacher_checkpoint=runs/teacher",
+                             f"cache.out={out}", "cache.commit_episodes=1"], cwd=work,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, CHIMERA_CACHE_TEST_CHUNK_DELAY_S="0.5"))
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not list((out / ".build").glob("rank-*/chunk-*.bin")):
+            time.sleep(0.05)
+        second = build(work, out, "cache.commit_episodes=1", ok=False)
+        assert second.returncode != 0
+        assert f"cache.out: {out} is in use by pid {proc.pid} on " in second.stderr, second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1, second.stderr
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    # The lock went with its holder: the next build takes the folder over and completes it.
+    build(work, out, "cache.commit_episodes=1")
+    assert (out / SHARD1).read_bytes() == (work / "runs/cache" / SHARD1).read_bytes()
+
+
 def test_two_ranks_write_shards_whose_union_is_the_one_rank_cache(work):
     out = work / "runs/cache-2"
     build(work, out, ranks=2)

@@ -72,6 +72,10 @@ def test_overrides_apply_in_order(chimera, configs):
         (["cache.stride=60"], ["cache.stride", "no sequence length", "distill.segments"]),
         (["distill.memory_map=affine"], ["distill.memory_map", "auto|linear"]),
         (["distill.rpe_reduction=max"], ["distill.rpe_reduction", "mean|sum"]),
+        (["train.batch_size="], ["train.batch_size", "expected an integer, got an empty value"]),
+        (["data.loader_threads=100000"], ["data.loader_threads", "[1, 256]"]),
+        (["validation.metric=auc"], ["validation.metric", "rpe_loss|accuracy"]),
+        (["validation.patience=3"], ["validation.patience", "validation.every_steps > 0"]),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(chimera, tmp_path, args, expected):
@@ -94,6 +98,29 @@ def test_yaml_syntax_error_names_file_and_line(chimera, tmp_path):
     assert f"{bad}:" in result.stderr and "YAML syntax error" in result.stderr
     line = int(result.stderr.split(f"{bad}:")[1].split(":")[0])
     assert line in (3, 4)
+
+
+def test_a_key_set_twice_in_a_file_is_refused_naming_both_lines(chimera, tmp_path):
+    bad = tmp_path / "twice.yaml"
+    bad.write_text("train:\n  steps: 3\n  seed: 1\n  steps: 4\n")
+    result = chimera("config", "print", "--config", bad)
+    assert result.returncode == 2
+    assert f"{bad}:4: train.steps is set twice (first at line 2)" in result.stderr, result.stderr
+
+
+def test_an_empty_config_warns_and_keeps_the_defaults(chimera, tmp_path):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# only a comment\n")
+    result = chimera("config", "print", "--config", empty)
+    assert result.returncode == 0
+    assert f"{empty} holds no settings: every key keeps its default" in result.stderr
+    assert result.stdout == chimera("config", "print").stdout
+
+
+def test_an_empty_string_value_is_the_empty_string(chimera, configs):
+    result = chimera("config", "print", "--config", configs / "tiny.yaml", "checkpoint.resume=auto", "checkpoint.resume=")
+    assert result.returncode == 0, result.stderr
+    assert yaml.safe_load(result.stdout)["checkpoint"]["resume"] == ""
 
 
 def test_unknown_key_in_file_names_file_line_and_dotted_key(chimera, tmp_path):
@@ -119,5 +146,6 @@ def test_config_keys_lists_every_section(chimera):
     result = chimera("config", "keys")
     assert result.returncode == 0
     for key in ["data.episodes", "model.student.heads", "distill.weight", "optim.lr", "checkpoint.keep",
-                "distributed.timeout_s", "monitoring.port", "eval.seq_lens", "cache.stride", "train.max_len"]:
+                "distributed.timeout_s", "monitoring.port", "eval.seq_lens", "cache.stride", "train.max_len",
+                "validation.every_steps", "validation.patience"]:
         assert key + " (" in result.stdout

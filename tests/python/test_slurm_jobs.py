@@ -251,7 +251,8 @@ def test_two_task_job_completes_with_checkpoint(cluster, work):
         assert "omp_threads=1" in text, text
     if PAYLOAD == "chimera":
         assert checkpoint_info(out)["world_size"] == 2
-        assert f"max_minutes: {minutes:g}" in rank_log(work, job, 0)  # the resolved config
+        assert f"config: the resolved settings are in {out}/config.yaml" in rank_log(work, job, 0)
+        assert f"max_minutes: {minutes:g}" in (out / "config.yaml").read_text()
         assert "[teacher] finished 10 steps" in rank_log(work, job, 0)
     else:
         ev = events(out)

@@ -7,6 +7,7 @@ stability included) on 1 and 2 ranks, and its predictions.h5, read with h5py,
 holds the errors and accuracies of results.json."""
 import json
 import os
+import pty
 import re
 import shutil
 import signal
@@ -278,6 +279,75 @@ def test_max_minutes_checkpoints_and_exits_with_the_requeue_code(work):
     info = run_chimera("checkpoint", "info", "runs/max-minutes", "--json", cwd=work)
     assert info.returncode == 0, info.stderr
     assert json.loads(info.stdout)["step"] == 1  # stopped (and saved) after its first step
+
+
+def test_a_second_run_in_the_same_folder_is_refused_naming_the_first(work):
+    """Two processes on one run folder would interleave its files (one's config.yaml, the other's
+    `latest`): the second is refused at once, naming the first, and writes nothing."""
+    common = ["--config", TINY, "train.out=runs/locked", "train.log_every=1"]
+    first = subprocess.Popen(chimera_cmd("train-teacher", *common, "train.steps=100000"), cwd=work,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for_line(first, r"step 1/100000")
+        second = subprocess.run(chimera_cmd("train-teacher", *common, "train.steps=4"), cwd=work,
+                                capture_output=True, text=True, timeout=120)
+        assert second.returncode != 0
+        assert f"run folder: runs/locked is in use by pid {first.pid} on " in second.stderr, second.stderr
+        assert len(second.stderr.strip().splitlines()) == 1, second.stderr
+        assert "step 1/4" not in second.stdout
+        assert "steps: 100000" in (work / "runs/locked/config.yaml").read_text()  # still the first run's
+    finally:
+        first.kill()
+        first.wait(timeout=30)
+    # The kernel dropped the lock with its holder (a SIGKILL leaves the .lock file behind): the folder is free.
+    resumed = train(work, "train-teacher", "train.out=runs/locked", "train.steps=2", "checkpoint.resume=auto")
+    assert "finished" in resumed.stdout
+
+
+def run_on_a_terminal(command, cwd, **env):
+    """(exit code, output) of `command` with a pseudo-terminal as stdout and stderr."""
+    master, slave = pty.openpty()
+    process = subprocess.Popen(command, cwd=cwd, stdin=subprocess.DEVNULL, stdout=slave, stderr=slave,
+                               env=dict(os.environ, **env))
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 65536)
+        except OSError:  # EIO: the terminal's last writer is gone
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    return process.wait(timeout=120), b"".join(chunks).decode()
+
+
+PLAIN_LINE = re.compile(r"^\d\d:\d\d:\d\d \[teacher\] step \d+/6 loss \S+ \(mim \S+ rpe \S+\) \|g\| \S+ [\d.]+ seq/s.* eta ")
+
+
+@pytest.mark.parametrize("launch", ["terminal", "mpirun", "forced-plain"])
+def test_progress_is_a_bar_on_a_terminal_and_timestamped_lines_under_a_launcher(work, launch):
+    """On a terminal the progress line is redrawn in place; under mpirun (whose ranks may get a
+    pseudo-terminal, yet their output ends in files) and with CHIMERA_LOG_FORMAT=plain every
+    progress line is its own, timestamped, under 100 columns."""
+    if launch == "mpirun" and MPIRUN is None:
+        pytest.skip("mpirun not installed")
+    command = chimera_cmd("train-teacher", "--config", TINY, "train.steps=6", "train.log_every=2",
+                          f"train.out=runs/log-{launch}", ranks=2 if launch == "mpirun" else 1)
+    env = {"CHIMERA_LOG_FORMAT": "plain"} if launch == "forced-plain" else {}
+    rc, output = run_on_a_terminal(command, work, **env)
+    assert rc == 0, output[-3000:]
+    if launch == "terminal":
+        assert "\r\x1b[K[" in output and "] [teacher] step 6/6" in output
+        return
+    assert "\r" not in output.replace("\r\n", "\n") and "\x1b[" not in output
+    lines = [line for line in output.replace("\r\n", "\n").splitlines() if "[teacher] step" in line]
+    assert [int(re.search(r"step (\d+)/6", line).group(1)) for line in lines] == [2, 4, 6], output
+    for line in lines:
+        assert PLAIN_LINE.match(line), line
+        assert len(line) <= 100, (len(line), line)
+    assert re.search(r"^\d\d:\d\d:\d\d \[teacher\] finished 6 steps", output, re.M), output
 
 
 def test_a_resume_with_other_settings_says_which_changed(work, teacher):

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "checkpoints/durable_file.h"
+#include "checkpoints/folder_lock.h"
 #include "checkpoints/sha256.h"
 #include "data/image_norm.h"
 #include "launch/rank_zero.h"
@@ -50,6 +51,10 @@ std::string build_record(const CacheIdentity& id, const config::Config& config, 
                 static_cast<long long>(id.dim), world, static_cast<long long>(config.cache.commit_episodes),
                 static_cast<long long>(config.cache.prefix_batch), static_cast<long long>(config.cache.compression));
   return text;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
 std::string first_difference(const std::string& a, const std::string& b) {
@@ -140,6 +145,7 @@ double test_delay_seconds() {
 }  // namespace
 
 int run_build_cache(const config::Config& config, BuildSummary* summary) {
+  const auto process_start = std::chrono::steady_clock::now();  // train.max_minutes counts from here
   const torch::Device device = training_device(config.train);
   auto& world = launch::World::get();
   auto comm = world.new_communicator(communicator_options(config.distributed), torch::Device(torch::kCPU));
@@ -186,10 +192,12 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
     return 0;
   }
 
+  std::unique_ptr<checkpoints::FolderLock> lock;  // one build per cache.out, held by rank 0
   const fs::path build_dir = out / kBuildDir;
   const fs::path rank_dir = build_dir / rank_dir_name(rank);
   const std::string record = build_record(id, config, W);
   launch::rank_zero_checked(*comm, [&] {
+    lock = std::make_unique<checkpoints::FolderLock>(out, "cache.out");
     fs::create_directories(build_dir);
     const fs::path record_path = build_dir / kBuildRecord;
     if (fs::exists(record_path)) {
@@ -259,6 +267,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
   BuildProgress progress(total, done, rank, W, rank == 0);
   const double delay = test_delay_seconds();
   const auto start = std::chrono::steady_clock::now();
+  int64_t stopped_after = -1;  // the last chunk committed before a signal or train.max_minutes
   for (size_t c = 0; c < chunks.size(); ++c) {
     if (chunks[c].committed) continue;
     const TargetRows rows = compute_chunk(teacher, *dataset, plan, chunks[c].episodes, id, config, device);
@@ -272,11 +281,20 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
       monitor->metrics().heartbeat();
     }
     if (delay > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay));
-    if (launch::stop_requested() && c + 1 < chunks.size()) {
-      progress.finish("stopped after committing chunk " + std::to_string(c) + "; run again to resume");
-      if (monitor) monitor->end_run(monitoring::RunEnd::kRequeue);
-      return kRequeueExitCode;
+    const bool time_up = config.train.max_minutes > 0 && seconds_since(process_start) >= 60.0 * config.train.max_minutes;
+    if ((launch::stop_requested() || time_up) && c + 1 < chunks.size()) {
+      stopped_after = static_cast<int64_t>(c);
+      break;
     }
+  }
+  // Each rank stops at a chunk boundary of its own; they requeue together (a rank that committed
+  // all its chunks resumes at once), so no rank waits in the merge for one that left.
+  if (launch::any_rank_flagged(*comm, stopped_after >= 0)) {
+    progress.finish(stopped_after >= 0 ? "stopped after committing chunk " + std::to_string(stopped_after) +
+                                             "; run again to resume"
+                                       : "every chunk committed; stopping with the other ranks; run again to merge");
+    if (monitor) monitor->end_run(monitoring::RunEnd::kRequeue);
+    return kRequeueExitCode;
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.targets_total = total;

@@ -115,7 +115,7 @@ VerifyReport verify_cache(const fs::path& dir) {
   std::error_code ec;
   for (const auto& file : fs::directory_iterator(dir, ec)) {
     const std::string name = file.path().filename().string();
-    if (name == kManifestFile || listed.count(name)) continue;
+    if (name == kManifestFile || name == ".lock" || listed.count(name)) continue;  // .lock: checkpoints/folder_lock.h
     report.notes.push_back(file.path().string() + ": not part of the cache (ignored)");
   }
   return report;

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
+#include <map>
 #include <set>
 #include <sstream>
 #include <type_traits>
@@ -61,6 +63,10 @@ std::string a_type(const char* name) {
 
 template <class T>
 T scalar_as(const YAML::Node& node, const std::string& key, const std::string& origin) {
+  if (node.IsNull()) {  // "key:" in a file, "key=" as an override
+    if constexpr (std::is_same_v<T, std::string>) return "";
+    throw ConfigError(origin + ": " + key + ": expected " + a_type(TypeName<T>::value) + ", got an empty value");
+  }
   if (!node.IsScalar()) {
     throw ConfigError(origin + ": " + key + ": expected " + a_type(TypeName<T>::value) + ", got a " +
                       (node.IsSequence() ? "list" : "mapping"));
@@ -98,6 +104,27 @@ T convert(const YAML::Node& node, const std::string& key, const std::string& ori
     return out;
   } else {
     return scalar_as<T>(node, key, origin);
+  }
+}
+
+// yaml-cpp keeps the last of two equal keys in a mapping: a file that sets one twice is refused
+// instead (one of the two settings would be silently lost).
+void reject_duplicate_keys(const YAML::Node& node, const std::string& prefix, const std::string& source) {
+  if (node.IsSequence()) {
+    for (const YAML::Node& item : node) reject_duplicate_keys(item, prefix, source);
+    return;
+  }
+  if (!node.IsMap()) return;
+  std::map<std::string, YAML::Node> seen;
+  for (const auto& entry : node) {
+    const std::string name = entry.first.Scalar();
+    const std::string key = join_path(prefix, name);
+    const auto [first, inserted] = seen.emplace(name, entry.first);
+    if (!inserted) {
+      throw ConfigError(where(source, entry.first) + ": " + key + " is set twice (first at line " +
+                        std::to_string(first->second.Mark().line + 1) + ")");
+    }
+    reject_duplicate_keys(entry.second, key, source);
   }
 }
 
@@ -295,6 +322,8 @@ Config load_config(const std::string& path, const std::vector<std::string>& over
     } catch (const YAML::ParserException& e) {
       throw ConfigError(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
     }
+    if (root.IsNull()) std::cerr << "chimera: warning: " << path << " holds no settings: every key keeps its default\n";
+    reject_duplicate_keys(root, "", path);
     read_document(config, root, path);
   }
   for (const std::string& text : overrides) apply_override(config, text);
@@ -357,6 +386,7 @@ void Config::validate() const {
   distributed.validate(root.section("distributed"));
   monitoring.validate(root.section("monitoring"));
   eval.validate(root.section("eval"));
+  validation.validate(root.section("validation"));
 
   // Cross-area checks.
   const Validator m = root.section("model");

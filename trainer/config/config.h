@@ -22,6 +22,7 @@ struct Config {
   DistributedConfig distributed;
   MonitoringConfig monitoring;
   EvalConfig eval;
+  ValidationConfig validation;
 
   template <class V>
   void visit(V& v) {
@@ -36,6 +37,7 @@ struct Config {
     v.section("distributed", distributed);
     v.section("monitoring", monitoring);
     v.section("eval", eval);
+    v.section("validation", validation);
   }
   // Per-section checks plus the cross-field ones; throws ConfigError.
   void validate() const;

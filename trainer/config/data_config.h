@@ -95,7 +95,7 @@ struct DataConfig {
               image_size);
     c.non_negative("threads", threads);
     c.in_range<int64_t>("compression", compression, 0, 9);
-    c.positive("loader_threads", loader_threads);
+    c.in_range<int64_t>("loader_threads", loader_threads, 1, 256);
     c.positive("prefetch_batches", prefetch_batches);
     c.positive("chunk_cache_mb", chunk_cache_mb);
     c.one_of("uneven", uneven, {"pad", "drop"});

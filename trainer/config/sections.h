@@ -8,3 +8,4 @@
 #include "trainer/config/distributed_config.h"
 #include "trainer/config/monitoring_config.h"
 #include "trainer/config/train_config.h"
+#include "trainer/config/validation_config.h"
