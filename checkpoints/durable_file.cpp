@@ -63,8 +63,18 @@ void sync_dir(const fs::path& dir) {
 void replace_file(const fs::path& path, const std::string& bytes) {
   fs::path tmp = path;
   tmp += ".tmp";
-  write_file(tmp, bytes);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) fail("cannot rename onto", path);
+  try {
+    write_file(tmp, bytes);
+  } catch (...) {
+    ::unlink(tmp.c_str());  // a full disk leaves no partial temp file behind
+    throw;
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int saved = errno;
+    ::unlink(tmp.c_str());
+    errno = saved;
+    fail("cannot rename onto", path);
+  }
   sync_dir(path.parent_path().empty() ? fs::path(".") : path.parent_path());
 }
 

@@ -482,6 +482,21 @@ TEST(EvalReport, PredictionsFileForPython) {
   remove_tree(dir);
 }
 
+// An error that unwinds past an open writer leaves neither an incomplete predictions.h5 nor its temp file.
+TEST(EvalReport, AnUnclosedPredictionsWriterLeavesNoFile) {
+  const auto dir = temp_dir("predictions_unclosed");
+  const std::string path = (dir / "predictions.h5").string();
+  {
+    PredictionsWriter w(path, {"m"}, /*chunk_rows=*/8);
+    w.append(0, rows(0, 5));
+    EXPECT_TRUE(std::filesystem::exists(path + ".tmp"));
+    EXPECT_FALSE(std::filesystem::exists(path)) << "a file at the final name must be complete";
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  remove_tree(dir);
+}
+
 TEST(EvalReport, PredictionsErrorsNameTheFile) {
   const auto dir = temp_dir("predictions_bad");
   const auto path = (dir / "nope" / "predictions.h5").string();

@@ -7,6 +7,8 @@
 // distributed.timeout_s, and itself in MPI_Finalize, which waits for them.
 #include <c10/util/Exception.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "launch/world.h"
@@ -17,11 +19,18 @@ namespace {
 // c10::Error carries a C++ backtrace in what(); keep the first line only.
 std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
 
-int fail(int code, const std::string& what) {
+// After the error line the process ends at once: the stack has unwound (writers removed their
+// temporary files), but static destructors are skipped. HDF5's at-exit close would otherwise
+// meet the objects a failed write could not close (a full disk) and crash with SIGSEGV.
+[[noreturn]] void fail(int code, const std::string& what) {
   const std::string line = "error: " + first_line(what);
-  if (auto* world = chimera::launch::World::current(); world && world->size() > 1) world->abort(code, line);
-  std::cerr << "chimera: " << line << "\n";
-  return code;
+  auto* world = chimera::launch::World::current();
+  if (world && world->size() > 1) world->abort(code, line);
+  std::cerr << "chimera: " << line << std::endl;
+  if (world) world->finalize();
+  std::cout.flush();
+  std::fflush(nullptr);
+  std::_Exit(code);
 }
 
 }  // namespace
@@ -64,10 +73,10 @@ int main(int argc, char** argv) {
     const auto* run = commands.selected();
     return run ? (*run)() : 2;
   } catch (const std::invalid_argument& e) {
-    return fail(2, e.what());
+    fail(2, e.what());
   } catch (const c10::Error& e) {
-    return fail(1, e.what_without_backtrace());
+    fail(1, e.what_without_backtrace());
   } catch (const std::exception& e) {
-    return fail(1, e.what());
+    fail(1, e.what());
   }
 }

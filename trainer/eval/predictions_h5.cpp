@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <array>
+#include <filesystem>
 #include <map>
 #include <stdexcept>
 
@@ -56,7 +57,7 @@ PredictionsWriter::PredictionsWriter(const std::string& path, std::vector<std::s
   if (chunk_rows <= 0) throw std::invalid_argument(path + ": chunk_rows must be positive");
   try {
     H5::Exception::dontPrint();
-    impl_->file = H5::H5File(path, H5F_ACC_TRUNC);
+    impl_->file = H5::H5File(path + ".tmp", H5F_ACC_TRUNC);  // renamed onto `path` by a successful close()
     write_string_attr(impl_->file, "schema", kSchema);
     {
       auto attr = impl_->file.createAttribute("version", H5::PredType::NATIVE_INT32, H5::DataSpace(H5S_SCALAR));
@@ -84,15 +85,22 @@ PredictionsWriter::PredictionsWriter(const std::string& path, std::vector<std::s
       impl_->sets[c.name] = impl_->file.createDataSet(c.name, c.type, space, props);
     }
   } catch (const H5::Exception& e) {
+    abandon();
     throw std::runtime_error(path + ": cannot create predictions file: " + e.getDetailMsg());
   }
 }
 
+void PredictionsWriter::abandon() {
+  // The HDF5 objects of a failed write cannot be closed (a full disk fails their flush), and the
+  // C++ API prints a line for each when destroyed: they are left to the process's end instead.
+  static_cast<void>(impl_.release());
+  std::error_code ec;
+  std::filesystem::remove(path_ + ".tmp", ec);
+}
+
 PredictionsWriter::~PredictionsWriter() {
-  try {
-    close();
-  } catch (...) {  // a destructor must not throw; close() explicitly to see errors
-  }
+  // Not closed: an error unwound past the writer, so the file is incomplete and goes.
+  if (impl_) abandon();
 }
 
 void PredictionsWriter::close() {
@@ -102,10 +110,11 @@ void PredictionsWriter::close() {
     impl_->sets.clear();
     impl_->file.close();
   } catch (const H5::Exception& e) {
-    impl_.reset();
+    abandon();
     throw std::runtime_error(path_ + ": cannot close predictions file: " + e.getDetailMsg());
   }
   impl_.reset();
+  std::filesystem::rename(path_ + ".tmp", path_);
 }
 
 void PredictionsWriter::append(int model_index, const PredictionBatch& b) {

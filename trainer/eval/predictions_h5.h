@@ -53,10 +53,13 @@ class PredictionsWriter {
 
   void append(int model_index, const PredictionBatch& batch);
   int64_t rows() const { return rows_; }
-  // Flushes and closes (also done by the destructor, which swallows errors).
+  // Flushes, closes and renames the file from PATH.tmp onto PATH. A writer destroyed unclosed
+  // (an error unwound past it) removes PATH.tmp: a file at PATH is complete.
   void close();
 
  private:
+  void abandon();  // after a failure: the temp file goes, its HDF5 objects are left to the process's end
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
   std::string path_;
