@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <filesystem>
 
+#include "data/verified_stamp.h"
+
 namespace chimera::data {
 
 EpisodeDataset::EpisodeDataset(const std::string& path, int64_t chunk_cache_mb) {
@@ -16,7 +18,10 @@ EpisodeDataset::EpisodeDataset(const std::string& path, int64_t chunk_cache_mb) 
   } else {
     paths_.push_back(path);
   }
-  for (const auto& p : paths_) files_.push_back(std::make_unique<EpisodeFile>(p, chunk_cache_mb));
+  for (const auto& p : paths_) {
+    verify_against_manifest(p);  // a file edited or damaged since it was written is refused here
+    files_.push_back(std::make_unique<EpisodeFile>(p, chunk_cache_mb));
+  }
 }
 
 void EpisodeDataset::index() {

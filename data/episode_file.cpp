@@ -246,6 +246,13 @@ torch::Tensor EpisodeFile::read_image_rows(std::unique_lock<std::mutex>& lock, c
   return out;
 }
 
+void EpisodeFile::require_finite(const torch::Tensor& rows, const char* dataset, int64_t e) const {
+  const auto bad = torch::logical_not(torch::isfinite(rows)).any(-1).nonzero();
+  if (bad.numel() == 0) return;
+  throw DataError(path_ + ": " + dataset + " of episode " + std::to_string(e) + " holds a non-finite value (row " +
+                  std::to_string(bad[0][0].item<int64_t>()) + ")");
+}
+
 torch::Tensor EpisodeFile::read_poses(int64_t e) {
   std::lock_guard<std::mutex> lock(hdf5_mutex());
   hdf5_quiet();
@@ -253,6 +260,7 @@ torch::Tensor EpisodeFile::read_poses(int64_t e) {
   check_episode(e);
   auto out = torch::empty({info_.lengths[e], 7}, torch::kFloat32);
   read_range(schema::kFramesPose, H5T_NATIVE_FLOAT, e, 0, info_.lengths[e], {7}, out.data_ptr());
+  require_finite(out, schema::kFramesPose, e);
   return out;
 }
 
@@ -263,6 +271,7 @@ torch::Tensor EpisodeFile::read_odometry(int64_t e) {
   check_episode(e);
   auto out = torch::empty({info_.lengths[e], 7}, torch::kFloat32);
   read_range(schema::kFramesOdometry, H5T_NATIVE_FLOAT, e, 0, info_.lengths[e], {7}, out.data_ptr());
+  require_finite(out, schema::kFramesOdometry, e);
   return out;
 }
 
@@ -284,6 +293,7 @@ torch::Tensor EpisodeFile::read_alt_poses(int64_t e) {
   check_episode(e);
   auto out = torch::empty({info_.alt_per_episode, 7}, torch::kFloat32);
   read_range(schema::kAltPose, H5T_NATIVE_FLOAT, e, 0, info_.alt_per_episode, {7}, out.data_ptr());
+  require_finite(out, schema::kAltPose, e);
   return out;
 }
 

@@ -71,6 +71,8 @@ class EpisodeFile {
  private:
   void open_locked();
   int64_t check_episode(int64_t e);
+  // Throws DataError naming the file, dataset, episode and first row when `rows` holds a NaN or inf.
+  void require_finite(const torch::Tensor& rows, const char* dataset, int64_t e) const;
   hid_t dataset(const char* name);
   // Reads the hyperslab [e, rows..] of a dataset whose rows have `row_shape`.
   void read_rows(const char* name, hid_t mem_type, int64_t e, const std::vector<int64_t>& rows,

@@ -199,6 +199,7 @@ bool TrainingSession::time_is_up() const {
 
 void TrainingSession::save(int64_t steps_done, const std::function<void(checkpoints::SaveRequest&)>& add_state) {
   const auto start = std::chrono::steady_clock::now();
+  require_finite_weights(steps_done);
   checkpoints::SaveRequest request;
   request.step = steps_done;
   request.epoch = epoch_of(steps_done);
@@ -208,6 +209,19 @@ void TrainingSession::save(int64_t steps_done, const std::function<void(checkpoi
   if (add_state) add_state(request);
   checkpointer_->save(request);
   if (monitor_) monitor_->metrics().on_checkpoint(seconds_since(start));
+}
+
+void TrainingSession::require_finite_weights(int64_t steps_done) const {
+  // One host sync for all parameters; the name only when one is bad.
+  const auto params = module_.named_parameters();
+  std::vector<torch::Tensor> finite;
+  for (const auto& p : params) finite.push_back(torch::isfinite(p.value()).all());
+  if (finite.empty() || torch::stack(finite).all().item<bool>()) return;
+  for (size_t i = 0; i < finite.size(); ++i) {
+    if (finite[i].item<bool>()) continue;
+    throw std::runtime_error(setup_.run_dir.string() + ": step " + std::to_string(steps_done) + ": parameter " +
+                             params[i].key() + " holds non-finite values; a diverged run is not checkpointed");
+  }
 }
 
 // A finished step whose numbers are still on their way to the host (HostReadback): checked,

@@ -129,6 +129,8 @@ class TrainingSession {
  private:
   struct PendingStep;
   void save(int64_t steps_done, const std::function<void(checkpoints::SaveRequest&)>& add_state);
+  // Throws naming the first non-finite parameter: such weights are never written as a checkpoint.
+  void require_finite_weights(int64_t steps_done) const;
   bool time_is_up() const;
   // Reads a step's numbers (loss, components, grad norm, skip flag), undoes the optimizer's step
   // count when the device skipped it, logs it and updates the metrics.

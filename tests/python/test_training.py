@@ -15,6 +15,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -420,7 +421,6 @@ PREDICTION_COLUMNS = {"model": 1, "episode": 1, "seq_len": 1, "memory_step": 1, 
 
 
 def read_predictions(path):
-    h5py = pytest.importorskip("h5py")
     with h5py.File(path, "r") as f:
         assert f.attrs["schema"] in ("chimera.predictions", b"chimera.predictions")
         names = list(f["model_names"].asstr()[:])
@@ -447,6 +447,35 @@ def counts(data, rows, thresholds):
 
 def same_counts(expected, acc):
     return {"within": acc["within"], "total": acc["total"]} == expected
+
+
+def quat_to_matrix(q):
+    """(N, 4) unit quaternions (w, x, y, z) -> (N, 3, 3), written out as a user's script would."""
+    w, x, y, z = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1).reshape(-1, 3, 3)
+
+
+def test_eval_ground_truth_is_the_query_pose_in_the_agent_frame_from_the_episode_file(work, evals):
+    """Independently of the eval's own pose code: with observed-frame queries, each query's true
+    pose in predictions.h5 is R_m^T (t_q - t_m) and R_m^T R_q from the test file's absolute poses of
+    the memory step m and the query step q (a wrong transform, frame or off-by-one fails here)."""
+    train(work, "eval", f"eval.checkpoints=[{evals / 'eval-student'}]", "eval.save_predictions=true",
+          "eval.queries=observed", "eval.episodes=3", "eval.out=runs/eval-observed")
+    with h5py.File(work / "runs/eval-observed/predictions.h5", "r") as f:
+        episode, memory_step, query_step = f["episode"][()], f["memory_step"][()], f["query_step"][()]
+        true_t, true_r = f["true_translation"][()], f["true_rotation"][()].reshape(-1, 3, 3)
+    with h5py.File(work / "datasets/tiny/test.h5", "r") as f:
+        poses = f["frames/pose"][()].astype(np.float64)  # (episodes, T, 7) absolute
+    agent, query = poses[episode, memory_step - 1], poses[episode, query_step - 1]
+    r_agent, r_query = quat_to_matrix(agent[:, 3:]), quat_to_matrix(query[:, 3:])
+    expected_t = np.einsum("nji,nj->ni", r_agent, query[:, :3] - agent[:, :3])
+    expected_r = np.einsum("nji,njk->nik", r_agent, r_query)
+    assert len(episode) > 100 and len(set(memory_step.tolist())) > 2
+    np.testing.assert_allclose(true_t, expected_t, atol=1e-5)
+    np.testing.assert_allclose(true_r, expected_r, atol=1e-5)
+    assert np.abs(expected_t).max() > 0.5  # the agent moved: the check is not between zeros
 
 
 def test_eval_predictions_h5_matches_results_json(evals):

@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <filesystem>
 #include <set>
 #include <string>
 
@@ -96,6 +97,39 @@ TEST(TrainingSession, TooManyNonFiniteStepsInARowStopTheRunNamingTheLastStep) {
     EXPECT_NE(what.find("training diverged: 2 steps in a row"), std::string::npos) << what;
     EXPECT_NE(what.find("last at step 2"), std::string::npos) << what;
   }
+}
+
+// A parameter the loss does not reach turns NaN (no step is skipped: the loss stays finite): the
+// checkpoint at the end is refused, naming it, instead of weights a resume would load.
+TEST(TrainingSession, WeightsThatTurnedNonFiniteAreNeverCheckpointed) {
+  const auto config = config::load_config(std::string(CHIMERA_SOURCE_DIR) + "/configs/tiny.yaml",
+                                          {"train.device=cpu", "checkpoint.every_steps=1000", "monitoring.enabled=false"});
+  struct Net : torch::nn::Module {
+    torch::Tensor used = register_parameter("used", torch::ones({1}));
+    torch::Tensor spare = register_parameter("spare", torch::ones({1}));
+  } net;
+  const checkpoints::testing::TempDir dir("training-session-nonfinite");
+  TrainingSession session(config, {"teacher", dir.path, /*train_episodes=*/3, /*epochs=*/1, /*steps=*/2}, net, "teacher");
+  try {
+    session.run([&](int64_t step) {
+      if (step == 1) {
+        torch::NoGradGuard no_grad;
+        net.spare.fill_(std::nan(""));
+      }
+      auto loss = (net.used * net.used).sum();
+      loss.backward();
+      StepOutput out;
+      out.loss = loss.detach();
+      out.sequences = out.frames = 1;
+      return out;
+    });
+    FAIL() << "checkpointed non-finite weights";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("step 2: parameter spare holds non-finite values"), std::string::npos) << what;
+  }
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir.path))
+    EXPECT_EQ(entry.path().filename().string().rfind("step-", 0), std::string::npos) << entry.path();
 }
 
 }  // namespace

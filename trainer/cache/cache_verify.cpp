@@ -7,6 +7,7 @@
 #include <set>
 
 #include "checkpoints/sha256.h"
+#include "data/verified_stamp.h"
 #include "trainer/cache/cache_error.h"
 #include "trainer/cache/cache_manifest.h"
 #include "trainer/cache/shard_reader.h"
@@ -115,10 +116,25 @@ VerifyReport verify_cache(const fs::path& dir) {
   std::error_code ec;
   for (const auto& file : fs::directory_iterator(dir, ec)) {
     const std::string name = file.path().filename().string();
-    if (name == kManifestFile || name == ".lock" || listed.count(name)) continue;  // .lock: checkpoints/folder_lock.h
+    // .lock: checkpoints/folder_lock.h; .verified: require_verified_cache
+    if (name == kManifestFile || name == ".lock" || name == ".verified" || listed.count(name)) continue;
     report.notes.push_back(file.path().string() + ": not part of the cache (ignored)");
   }
   return report;
+}
+
+void require_verified_cache(const fs::path& dir) {
+  std::vector<fs::path> files = {dir / kManifestFile};
+  for (const auto& entry : CacheManifest::read(dir).shards) files.push_back(dir / entry.file);
+  const fs::path stamp = dir / ".verified";
+  if (data::stamp_matches(stamp, files)) return;
+  const VerifyReport report = verify_cache(dir);
+  if (!report.ok()) {
+    const size_t more = report.problems.size() - 1;
+    throw CacheError(dir.string() + ": refused: " + report.problems.front() +
+                     (more ? " (and " + std::to_string(more) + " more: chimera cache verify lists them)" : ""));
+  }
+  data::write_stamp(stamp, files);
 }
 
 }  // namespace chimera::trainer::cache

@@ -20,4 +20,10 @@ struct VerifyReport {
 
 VerifyReport verify_cache(const std::filesystem::path& dir);
 
+// What distillation runs before reading a cache: verify_cache once per content — DIR/.verified
+// (data/verified_stamp.h) records the manifest's and shards' sizes and modification times after a
+// clean verification, and a cache that still has them is not read again. Throws CacheError naming
+// the first problem (and how many more `chimera cache verify` lists).
+void require_verified_cache(const std::filesystem::path& dir);
+
 }  // namespace chimera::trainer::cache

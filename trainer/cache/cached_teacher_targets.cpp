@@ -9,6 +9,7 @@
 #include "monitoring/training_metrics.h"
 #include "trainer/cache/cache_error.h"
 #include "trainer/cache/cache_inputs.h"
+#include "trainer/cache/cache_verify.h"
 #include "trainer/run_setup.h"
 
 namespace chimera::trainer::cache {
@@ -23,6 +24,7 @@ CachedTeacherTargets::CachedTeacherTargets(const std::filesystem::path& dir)
 CachedTeacherTargets::CachedTeacherTargets(const config::Config& config, data::EpisodeDataset& dataset, bool verbose) {
   const std::filesystem::path dir = cache_dir_of(config);
   const CacheManifest manifest = CacheManifest::read(dir);  // "not a cache" before anything else
+  require_verified_cache(dir);  // a damaged shard is refused before it trains anything
   const TeacherIdentity teacher = teacher_identity(config.distill.teacher_checkpoint);
   const CacheIdentity wanted = wanted_identity(config, dataset, teacher);
   const auto diffs = identity_differences(manifest.identity, wanted, /*plan=*/false, /*dtype=*/false);

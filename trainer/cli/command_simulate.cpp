@@ -5,14 +5,17 @@
 #include <iostream>
 
 #include "data/episode_file.h"
+#include "data/verified_stamp.h"
 #include "trainer/simulate_stage.h"
 #include "trainer/cli/command.h"
 
 namespace chimera::cli {
 namespace {
 
-// `--verify FILE`: validates an episode file completely (schema, every episode's rows).
+// `--verify FILE`: validates an episode file completely (its sha256 against its manifest, schema,
+// every episode's rows).
 int verify(const std::string& path) {
+  data::verify_against_manifest(path, /*force=*/true);
   data::EpisodeFile file(path);
   const auto& info = file.info();
   for (int64_t e = 0; e < info.episodes; ++e) {
