@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <stdexcept>
 
+#include "checkpoints/sha256.h"
+
 namespace chimera::checkpoints {
 namespace fs = std::filesystem;
 
@@ -35,15 +37,16 @@ void attr_int(hid_t obj, const char* name, int64_t value) {
   check(H5Awrite(attr.id, H5T_NATIVE_INT64, &value), std::string("write attribute ") + name);
 }
 
+// Variable-length UTF-8, as the episode files store strings (h5py reads them as str).
 void attr_string(hid_t obj, const char* name, const std::string& value) {
   Handle type(H5Tcopy(H5T_C_S1), H5Tclose, "copy a string type");
-  check(H5Tset_size(type.id, std::max<size_t>(1, value.size())), "size a string type");
+  check(H5Tset_size(type.id, H5T_VARIABLE), "size a string type");
   check(H5Tset_cset(type.id, H5T_CSET_UTF8), "set UTF-8");
   Handle space(H5Screate(H5S_SCALAR), H5Sclose, "create a dataspace");
   Handle attr(H5Acreate2(obj, name, type.id, space.id, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
               std::string("create attribute ") + name);
-  std::string padded = value.empty() ? std::string(1, '\0') : value;
-  check(H5Awrite(attr.id, type.id, padded.data()), std::string("write attribute ") + name);
+  const char* text = value.c_str();
+  check(H5Awrite(attr.id, type.id, &text), std::string("write attribute ") + name);
 }
 
 // The HDF5 memory type for a (converted) tensor.
@@ -90,6 +93,8 @@ int64_t export_hdf5(const Checkpoint& checkpoint, const fs::path& out) {
     attr_int(file.id, "format_version", m.format_version);
     attr_string(file.id, "config", m.config);
     attr_string(file.id, "source", checkpoint.dir().string());
+    attr_string(file.id, "checkpoint_sha256", Sha256::of_file(checkpoint.dir() / "manifest.yaml"));
+    attr_string(file.id, "chimera_version", CHIMERA_VERSION);  // the binary that exported
     for (const auto& module : m.modules) {
       Handle group(H5Gcreate2(file.id, module.name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
                    "create group " + module.name);

@@ -171,9 +171,9 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
     session.set_validation(make_validation(config, live_student(student, config, device, rollout_in_bf16(config, device)),
                                            config.distill.max_len, device, session.communicator()));
   }
-  prepare_run_dir(config, run_dir, options.print_config);
-
+  // Resume (or its refusal) before the run folder gets this run's config.yaml.
   const data::SamplerState start = resume_with_sampler(session);
+  prepare_run_dir(config, run_dir, options.print_config);
   data::BatchOptions batch_options;
   batch_options.min_len = config.distill.min_len;
   batch_options.max_len = config.distill.max_len;

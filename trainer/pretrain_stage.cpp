@@ -38,9 +38,9 @@ int run_encoder_pretraining(const config::Config& config, const StageOptions& op
   SessionSetup setup{"pretrain", run_dir, dataset->num_episodes(), config.pretrain.epochs, config.train.steps};
   model->to(training_device(config.train));
   TrainingSession session(config, setup, *model, "encoder");
-  prepare_run_dir(config, run_dir, options.print_config);
-
+  // Resume (or its refusal) before the run folder gets this run's config.yaml.
   const data::SamplerState start = resume_with_sampler(session);
+  prepare_run_dir(config, run_dir, options.print_config);
   data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
                                                     session.world_size()),
                            pretrain_batch_options(config), loader_options(config), start);

@@ -38,9 +38,9 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
     session.set_validation(make_validation(config, live_teacher(teacher, config, config.train.max_len),
                                            config.train.max_len, session.device(), session.communicator()));
   }
-  prepare_run_dir(config, run_dir, options.print_config);
-
+  // Resume (or its refusal) before the run folder gets this run's config.yaml.
   const data::SamplerState start = resume_with_sampler(session);
+  prepare_run_dir(config, run_dir, options.print_config);
   data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
                                                     session.world_size()),
                            teacher_batch_options(config), loader_options(config), start);

@@ -169,6 +169,15 @@ int TrainingSession::world_size() const { return comm_->size(); }
 monitoring::TrainingMetrics* TrainingSession::metrics() { return monitor_ ? &monitor_->metrics() : nullptr; }
 
 std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
+  if (config_.checkpoint.resume.empty()) {
+    // A fresh run here would mix its checkpoints with the earlier run's and prune those (keep).
+    const auto earlier = checkpoints::CheckpointStore::list(checkpoints::CheckpointStore::checkpoints_dir(setup_.run_dir));
+    if (!earlier.empty()) {
+      throw std::invalid_argument(setup_.run_dir.string() + " holds checkpoints of an earlier run (up to step " +
+                                  std::to_string(earlier.back().step) +
+                                  "): continue it with checkpoint.resume=auto, or train into another folder");
+    }
+  }
   auto checkpoint = checkpoints::CheckpointStore::resume(setup_.run_dir, config_.checkpoint.resume);
   if (!checkpoint) return std::nullopt;
   checkpoint->require_world_size(world_size());

@@ -10,6 +10,7 @@ CHIMERA_CKPT_FIXTURE_DIR set) saves
 Env: CHIMERA_BIN (the chimera binary); CHIMERA_CHECKPOINTS_TESTS (the gtest
 binary; default: <dir of CHIMERA_BIN>/tests/chimera_checkpoints_tests).
 """
+import hashlib
 import json
 import os
 import shutil
@@ -133,6 +134,11 @@ def test_export_is_readable_with_h5py(runs, tmp_path):
         assert p.returncode == 0, p.stderr
     with h5py.File(out_a, "r") as a, h5py.File(out_b, "r") as b:
         assert int(a.attrs["step"]) == 10 and int(a.attrs["epoch"]) == 1
+        # Provenance, strings as the episode files store them (variable-length UTF-8: h5py gives str).
+        manifest = ckpt(runs, "run-a") / "manifest.yaml"
+        assert a.attrs["checkpoint_sha256"] == hashlib.sha256(manifest.read_bytes()).hexdigest()
+        assert isinstance(a.attrs["chimera_version"], str) and a.attrs["chimera_version"]
+        assert isinstance(a.attrs["config"], str)
         assert sorted(a["net"].keys()) == ["count", "fc.bias", "fc.weight", "head.0.bias", "head.0.weight"]
         assert a["net/fc.weight"].shape == (4, 3) and a["net/fc.weight"].dtype == np.float32
         assert a["net/head.0.weight"].shape == (2, 4)

@@ -305,6 +305,18 @@ def test_a_second_run_in_the_same_folder_is_refused_naming_the_first(work):
     assert "finished" in resumed.stdout
 
 
+def test_a_fresh_run_in_a_folder_with_checkpoints_is_refused_before_it_writes(work, teacher):
+    """Without checkpoint.resume a rerun would mix its checkpoints with the earlier run's and prune
+    those (checkpoint.keep): it is refused with exit 2, and the folder's config.yaml is untouched."""
+    before = (work / teacher / "config.yaml").read_text()
+    result = subprocess.run(chimera_cmd("train-teacher", "--config", TINY, "train.steps=6", f"train.out={teacher}"),
+                            cwd=work, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stdout[-1000:] + result.stderr[-1000:]
+    assert f"{teacher} holds checkpoints of an earlier run (up to step 4): continue it with checkpoint.resume=auto" \
+        in result.stderr, result.stderr
+    assert (work / teacher / "config.yaml").read_text() == before
+
+
 def run_on_a_terminal(command, cwd, **env):
     """(exit code, output) of `command` with a pseudo-terminal as stdout and stderr."""
     master, slave = pty.openpty()
@@ -478,10 +490,22 @@ def test_eval_ground_truth_is_the_query_pose_in_the_agent_frame_from_the_episode
     assert np.abs(expected_t).max() > 0.5  # the agent moved: the check is not between zeros
 
 
+def test_empty_cells_have_no_accuracy_in_results_json(evals):
+    cells = [cell for m in results_of(evals, "eval1")["models"] for row in m["matrix"]["cells"] for cell in row]
+    empty = [c for c in cells if c["total"] == 0]
+    assert empty and len(empty) < len(cells)  # the matrix's cells past its memory step hold no query
+    assert all(c["percent"] == [None, None, None] and c["within"] == [0, 0, 0] for c in empty)
+    assert all(None not in c["percent"] for c in cells if c["total"] > 0)
+
+
 def test_eval_predictions_h5_matches_results_json(evals):
     results = results_of(evals, "eval1")
     names, data = read_predictions(evals / "eval1" / "predictions.h5")
     assert names == [m["name"] for m in results["models"]]
+    with h5py.File(evals / "eval1" / "predictions.h5", "r") as f:  # provenance, as results.json has it
+        assert f.attrs["chimera_version"] == results["chimera_version"]
+        assert list(f["model_checkpoint_sha256"].asstr()[:]) == [m["checkpoint"]["sha256"] for m in results["models"]]
+    assert not list((evals / "eval1").glob("*.tmp"))
     n = len(data["model"])
     assert n > 0
     for name, width in PREDICTION_COLUMNS.items():

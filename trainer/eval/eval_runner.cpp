@@ -117,6 +117,9 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
         comm->rank() == 0 ? "predictions.h5" : "predictions-rank" + std::to_string(comm->rank()) + ".h5";
     std::filesystem::create_directories(config.eval.out);
     predictions = std::make_unique<PredictionsWriter>((std::filesystem::path(config.eval.out) / name).string(), names);
+    std::vector<std::string> shas;
+    for (const auto& model : loaded) shas.push_back(model.result.checkpoint_sha256);
+    predictions->set_provenance(CHIMERA_VERSION, shas);
   }
   for (size_t model_index = 0; model_index < loaded.size(); ++model_index) {
     LoadedModel& model = loaded[model_index];

@@ -117,6 +117,25 @@ void PredictionsWriter::close() {
   std::filesystem::rename(path_ + ".tmp", path_);
 }
 
+void PredictionsWriter::set_provenance(const std::string& chimera_version,
+                                       const std::vector<std::string>& checkpoint_sha256) {
+  if (!impl_) throw std::runtime_error(path_ + ": predictions file already closed");
+  if (static_cast<int64_t>(checkpoint_sha256.size()) != num_models_)
+    throw std::invalid_argument(path_ + ": one checkpoint sha256 per model expected");
+  try {
+    write_string_attr(impl_->file, "chimera_version", chimera_version);
+    H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
+    const hsize_t n = checkpoint_sha256.size();
+    H5::DataSpace space(1, &n);
+    auto ds = impl_->file.createDataSet("model_checkpoint_sha256", type, space);
+    std::vector<const char*> ptrs;
+    for (const auto& sha : checkpoint_sha256) ptrs.push_back(sha.c_str());
+    ds.write(ptrs.data(), type);
+  } catch (const H5::Exception& e) {
+    throw std::runtime_error(path_ + ": cannot write provenance: " + e.getDetailMsg());
+  }
+}
+
 void PredictionsWriter::append(int model_index, const PredictionBatch& b) {
   if (!impl_) throw std::runtime_error(path_ + ": predictions file already closed");
   if (model_index < 0 || model_index >= num_models_)

@@ -51,6 +51,9 @@ class PredictionsWriter {
   PredictionsWriter(const PredictionsWriter&) = delete;
   PredictionsWriter& operator=(const PredictionsWriter&) = delete;
 
+  // Provenance: root attribute `chimera_version` and dataset `model_checkpoint_sha256` (M,), the
+  // sha256 of each model's checkpoint manifest.yaml in model_names' order (as results.json has them).
+  void set_provenance(const std::string& chimera_version, const std::vector<std::string>& checkpoint_sha256);
   void append(int model_index, const PredictionBatch& batch);
   int64_t rows() const { return rows_; }
   // Flushes, closes and renames the file from PATH.tmp onto PATH. A writer destroyed unclosed

@@ -17,7 +17,8 @@
 //   }]
 // }
 // ACC = {"within": [n_1m10, n_1m90, n_2m90], "total": N, "percent": [p_1m10, p_1m90, p_2m90]}
-// (percent in [0, 100], informative only: the reader recomputes it from the counts).
+// (percent in [0, 100], null in a cell without queries; informative only: the reader recomputes it
+// from the counts).
 #include "trainer/eval/results_json.h"
 
 #include <nlohmann/json.hpp>
@@ -36,9 +37,9 @@ constexpr int kVersion = 1;
 
 json acc_to_json(const AccuracyCounter& c) {
   const auto p = c.percent();
-  return json{{"within", json::array({c.within[0], c.within[1], c.within[2]})},
-              {"total", c.total},
-              {"percent", json::array({p[0], p[1], p[2]})}};
+  // An empty cell has no accuracy: null, not a 0.0 that reads as one.
+  const json percent = c.total > 0 ? json::array({p[0], p[1], p[2]}) : json::array({nullptr, nullptr, nullptr});
+  return json{{"within", json::array({c.within[0], c.within[1], c.within[2]})}, {"total", c.total}, {"percent", percent}};
 }
 
 AccuracyCounter acc_from_json(const json& j) {
