@@ -53,8 +53,11 @@ file(GLOB py_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/test_*.p
 foreach(py ${py_tests})
   get_filename_component(stem ${py} NAME_WE)
   add_test(NAME py.${stem} COMMAND ${Python3_EXECUTABLE} -m pytest -q -x -p no:cacheprovider ${py})
+  # One intra-op thread per process: ctest runs -j nproc files at once, each starting several
+  # chimera processes (and mpirun ranks), and LibTorch's default of one thread per core in each
+  # oversubscribed the machine many times over (a 21 s test took > 600 s beside the others).
   set_tests_properties(py.${stem} PROPERTIES TIMEOUT 900
-    ENVIRONMENT "CHIMERA_BIN=$<TARGET_FILE:chimera>;CHIMERA_SOURCE_DIR=${PROJECT_SOURCE_DIR};${CHIMERA_MPI_ENV}")
+    ENVIRONMENT "CHIMERA_BIN=$<TARGET_FILE:chimera>;CHIMERA_SOURCE_DIR=${PROJECT_SOURCE_DIR};OMP_NUM_THREADS=1;${CHIMERA_MPI_ENV}")
   # The one-node SLURM tests (test_slurm_jobs.py) run by default beside the others: they skip,
   # saying why, without slurmctld/slurmd/munge or root, and no longer depend on the machine
   # being idle (see the docstring there).
