@@ -82,8 +82,9 @@ std::string response(const std::string &status, const std::string &type,
 
 MetricsExporter::MetricsExporter(std::shared_ptr<prometheus::Registry> registry,
                                  const std::string &bind, int port,
-                                 bool next_free_port)
-    : registry_(std::move(registry)), bind_(bind) {
+                                 bool next_free_port, double client_timeout_s)
+    : registry_(std::move(registry)), bind_(bind),
+      client_timeout_s_(client_timeout_s) {
   if (!registry_)
     throw std::invalid_argument("MetricsExporter: null registry");
   if (port < 1 || port > 65535)
@@ -126,29 +127,57 @@ MetricsExporter::~MetricsExporter() {
   ::close(wake_fd_[1]);
 }
 
+struct MetricsExporter::Client {
+  std::thread thread;
+  std::shared_ptr<std::atomic<bool>> done;
+};
+
 void MetricsExporter::serve() {
+  std::vector<Client> clients;
+  const auto reap = [&clients](bool all) {
+    for (auto it = clients.begin(); it != clients.end();) {
+      if (all || it->done->load()) {
+        it->thread.join();
+        it = clients.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  };
   for (;;) {
     pollfd fds[2] = {{listen_fd_, POLLIN, 0}, {wake_fd_[0], POLLIN, 0}};
     if (::poll(fds, 2, -1) < 0) {
       if (errno == EINTR)
         continue;
-      return;
+      break;
     }
     if (fds[1].revents)
-      return;
+      break;
     if (!(fds[0].revents & POLLIN))
       continue;
     const int client = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
     if (client < 0)
       continue;
-    handle(client);
-    ::close(client);
+    reap(false);
+    if (static_cast<int>(clients.size()) >= kMaxClients) {
+      ::close(client); // every slot held: Prometheus retries at its next interval
+      continue;
+    }
+    auto done = std::make_shared<std::atomic<bool>>(false);
+    clients.push_back({std::thread([this, client, done] {
+                         handle(client);
+                         ::close(client);
+                         done->store(true);
+                       }),
+                       done});
   }
+  reap(true); // each ends within its client timeout
 }
 
 void MetricsExporter::handle(int client) {
-  // One client at a time: a stuck one must not hold the next scrape for long.
-  timeval timeout{2, 0};
+  // A stuck client holds only its own thread, and only this long.
+  const auto micros = static_cast<long>(client_timeout_s_ * 1e6);
+  timeval timeout{micros / 1000000, micros % 1000000};
   ::setsockopt(client, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
   ::setsockopt(client, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
   std::string request;

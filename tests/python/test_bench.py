@@ -301,7 +301,10 @@ def test_a_case_failing_part_way_prints_what_it_measured_and_the_error(tmp_path)
     r = run_chimera("bench", "teacher-train", *COMMON, "--batch-sizes", "2", "--lengths", "4", "--queries", "2",
                     "--reference", env=env, timeout=300)
     assert r.returncode != 0
-    assert "no-such-python" in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    # The phase line (so a bench cut short by a timeout says where it was), then the one-line error.
+    assert lines[:-1] == ["bench: teacher-train: ours measured; the PyTorch reference runs now (eager)"], r.stderr
+    assert "no-such-python" in lines[-1], r.stderr
     (record,) = json.loads(r.stdout)
     assert record["case"] == "teacher-train" and record["median_ms"] > 0
     assert list(scratch.iterdir()) == []

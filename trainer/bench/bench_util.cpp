@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -289,6 +290,10 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
   for (auto& a : argv_s) argv.push_back(a.data());
   argv.push_back(nullptr);
 
+  // On stderr (stdout is the JSON): a bench cut short by an outer timeout then says where it was.
+  std::cerr << "bench: " << case_name << ": ours measured; the PyTorch reference runs now ("
+            << (args.compile_reference ? "eager, then torch.compile" : "eager") << ")" << std::endl;
+  const auto reference_start = std::chrono::steady_clock::now();
   // The reference needs the GPU memory this process holds: give back the cache first.
   reset_peak_memory(device);
   posix_spawn_file_actions_t actions;
@@ -304,6 +309,9 @@ void run_reference(const std::string& case_name, const BenchArgs& args, const c1
     if (errno != EINTR) throw std::runtime_error(script + ": waitpid failed: " + std::strerror(errno));
   }
   const std::string log = read_file(log_path);
+  std::cerr << "bench: " << case_name << ": reference finished in "
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - reference_start).count() << " s"
+            << std::endl;
   if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0)) {
     throw std::runtime_error(script + " failed (status " + std::to_string(status) + "): " + last_line(log) + "\n" +
                              tail(log));
