@@ -64,7 +64,7 @@ constexpr const char* kSamplerBlob = "sampler";
 data::SamplerState resume_with_sampler(TrainingSession& session) {
   auto checkpoint = session.resume();
   if (!checkpoint) return {};
-  return data::SamplerState::from_string(checkpoint->rank_state(session.rank()).blobs.at(kSamplerBlob));
+  return data::SamplerState::from_string(checkpoint->rank_state(session.restore_rank()).blobs.at(kSamplerBlob));
 }
 
 void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request) {

@@ -180,7 +180,11 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   }
   auto checkpoint = checkpoints::CheckpointStore::resume(setup_.run_dir, config_.checkpoint.resume);
   if (!checkpoint) return std::nullopt;
-  checkpoint->require_world_size(world_size());
+  // On another world size the model, optimizer, step and the sampler's position (global: epoch and
+  // batch of train.batch_size) carry over unchanged, and the per-rank state (RNG) comes from rank 0:
+  // training draws its randomness per sample, not per rank (n ranks train as 1 does).
+  const int written_by = checkpoint->manifest().world_size;
+  restore_rank_ = written_by == world_size() ? rank() : 0;
   const auto stored = config::parse_config(checkpoint->config(), checkpoint->dir().string() + "/manifest.yaml config");
   if (module_name_ == "student") {
     // Another memory kind would only fail on parameter names below: say what is wrong.
@@ -193,11 +197,15 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   }
   checkpoint->load_module(module_name_, module_);
   checkpoint->load_optimizer(module_name_, *optimizer_);
-  checkpoint->rank_state(rank()).rng.restore();
+  checkpoint->rank_state(restore_rank_).rng.restore();
   start_step_ = checkpoint->step();
   if (is_rank0()) {
     std::cout << "[" << progress_name() << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
               << resumed_config_note(stored, config_) << "\n";
+    if (written_by != world_size()) {
+      std::cout << "[" << progress_name() << "] the checkpoint was written by " << written_by << " rank(s), this run has "
+                << world_size() << ": same global batch and sampler position, each rank's RNG from rank 0's\n";
+    }
   }
   return checkpoint;
 }

@@ -119,6 +119,9 @@ class TrainingSession {
   bool is_rank0() const { return rank() == 0; }
   const StepBudget& budget() const { return budget_; }
   int64_t start_step() const { return start_step_; }
+  // The rank of the resumed checkpoint whose per-rank state (RNG, sampler blob) this rank restores:
+  // its own on the same world size, rank 0's on another.
+  int restore_rank() const { return restore_rank_; }
   GradReducer& reducer() { return *reducer_; }
   launch::Communicator& communicator() { return *comm_; }
   // This rank's metrics facade, or null when monitoring is off (stages report their own counters).
@@ -161,6 +164,7 @@ class TrainingSession {
   std::function<ValidationPoint(int64_t step)> validate_;
   std::unique_ptr<ValidationCurve> curve_;  // rank 0, while validating
   int64_t start_step_ = 0;
+  int restore_rank_ = 0;
   std::chrono::steady_clock::time_point started_;
 };
 
