@@ -79,20 +79,21 @@ def test_teacher_on_n_ranks_equals_one_rank(work, ranks, batch):
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
-@pytest.mark.parametrize("before, after", [(2, 1), (1, 2)])
-def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_one(work, before, after):
+@pytest.mark.parametrize("stage, before, after", [("train-teacher", 2, 1), ("train-teacher", 1, 2), ("distill", 2, 1)])
+def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_one(work, stage, before, after):
     """Stopped after its first step on `before` ranks (train.max_minutes), resumed on `after`: the
     global batch and the sampler's position carry over, so it ends where `after` ranks end
     uninterrupted (to the rounding of a different reduction order)."""
-    common = ["train.steps=6", "train.batch_size=4", *EQUIVALENCE]
-    name = f"runs/ws-{before}-{after}"
-    stopped = subprocess.run(chimera_cmd("train-teacher", "--config", TINY, *common, "train.max_minutes=1e-6",
-                                         f"train.out={name}", ranks=before),
+    name = f"runs/ws-{stage}-{before}-{after}"
+    out = "train.out" if stage == "train-teacher" else "distill.out"
+    common = [*(["--baseline"] if stage == "distill" else []), "train.steps=6", "train.batch_size=4", *EQUIVALENCE]
+    stopped = subprocess.run(chimera_cmd(stage, "--config", TINY, *common, "train.max_minutes=1e-6", f"{out}={name}",
+                                         ranks=before),
                              cwd=work, capture_output=True, text=True, timeout=600)
     assert stopped.returncode == 75, stopped.stdout[-1000:] + stopped.stderr[-1000:]
-    resumed = train(work, "train-teacher", *common, f"train.out={name}", "checkpoint.resume=auto", ranks=after)
+    resumed = train(work, stage, *common, f"{out}={name}", "checkpoint.resume=auto", ranks=after)
     assert f"the checkpoint was written by {before} rank(s), this run has {after}" in resumed.stdout, resumed.stdout
-    train(work, "train-teacher", *common, f"train.out={name}-full", ranks=after)
+    train(work, stage, *common, f"{out}={name}-full", ranks=after)
     assert max_abs_diff(work, name, f"{name}-full") <= 1e-5
 
 
