@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <iostream>
 #include <stdexcept>
 
 namespace chimera::checkpoints {
@@ -34,6 +35,11 @@ FolderLock::FolderLock(const std::filesystem::path& folder, const std::string& w
     if (error == EWOULDBLOCK) {
       throw std::runtime_error(what + ": " + folder.string() + " is in use by " + holder +
                                " (one process per folder: wait for it, or use another folder)");
+    }
+    if (error == ENOLCK || error == EOPNOTSUPP || error == ENOSYS) {  // a file system without flock
+      std::cerr << "chimera: warning: " << what << ": " << folder.string() << " cannot be locked ("
+                << std::strerror(error) << "): a second process on it will not be refused\n";
+      return;
     }
     throw std::runtime_error(what + ": cannot lock " + path + ": " + std::strerror(error));
   }

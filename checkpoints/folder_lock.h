@@ -4,7 +4,7 @@
 // folder is refused at once, naming the holder, instead of two runs interleaving their files
 // (one's config.yaml, the other's `latest`). The kernel drops the lock when the holder exits,
 // however it ends, so a stale .lock file never blocks. On file systems without flock (some NFS
-// mounts) locking fails with an error that says so.
+// mounts) the process goes on unlocked, with a warning that says so.
 #include <filesystem>
 #include <string>
 
