@@ -171,7 +171,8 @@ monitoring::TrainingMetrics* TrainingSession::metrics() { return monitor_ ? &mon
 std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
   if (config_.checkpoint.resume.empty()) {
     // A fresh run here would mix its checkpoints with the earlier run's and prune those (keep).
-    const auto earlier = checkpoints::CheckpointStore::list(checkpoints::CheckpointStore::checkpoints_dir(setup_.run_dir));
+    using checkpoints::CheckpointStore;
+    const auto earlier = CheckpointStore::list(CheckpointStore::checkpoints_dir(setup_.run_dir));
     if (!earlier.empty()) {
       throw std::invalid_argument(setup_.run_dir.string() + " holds checkpoints of an earlier run (up to step " +
                                   std::to_string(earlier.back().step) +
@@ -203,8 +204,9 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
     std::cout << "[" << progress_name() << "] resumed from " << checkpoint->dir().string() << " at step " << start_step_
               << resumed_config_note(stored, config_) << "\n";
     if (written_by != world_size()) {
-      std::cout << "[" << progress_name() << "] the checkpoint was written by " << written_by << " rank(s), this run has "
-                << world_size() << ": same global batch and sampler position, each rank's RNG from rank 0's\n";
+      std::cout << "[" << progress_name() << "] the checkpoint was written by " << written_by
+                << " rank(s), this run has " << world_size()
+                << ": same global batch and sampler position, each rank's RNG from rank 0's\n";
     }
   }
   return checkpoint;
@@ -288,7 +290,7 @@ void TrainingSession::resolve(PendingStep& pending) {
 }
 
 bool TrainingSession::validate(int64_t steps_done) {
-    module_.eval();
+  module_.eval();
   const ValidationPoint point = validate_(steps_done);
   module_.train();
   bool plateau = false;
@@ -298,7 +300,8 @@ bool TrainingSession::validate(int64_t steps_done) {
     const ValidationPoint& best = *curve_->best();
     const std::string& metric = curve_->metric();
     char line[256];
-    std::snprintf(line, sizeof line, "[%s] validation @%lld: L_RPE %.4g | 1m/10 %.1f 1m/90 %.1f 2m/90 %.1f %% | best %s %.4g @%lld",
+    std::snprintf(line, sizeof line,
+                  "[%s] validation @%lld: L_RPE %.4g | 1m/10 %.1f 1m/90 %.1f 2m/90 %.1f %% | best %s %.4g @%lld",
                   progress_name().c_str(), static_cast<long long>(steps_done), point.rpe_loss, point.accuracy[0],
                   point.accuracy[1], point.accuracy[2], metric.c_str(), best.metric(metric),
                   static_cast<long long>(best.step));

@@ -16,8 +16,8 @@ bool higher_is_better(const std::string& metric) { return metric == "accuracy"; 
 nlohmann::json to_json(const ValidationPoint& p) {
   nlohmann::json accuracy;
   for (size_t k = 0; k < kThresholds.size(); ++k) accuracy[kThresholds[k].name] = p.accuracy[k];
-  return {{"step", p.step},         {"seq_len", p.seq_len},   {"episodes", p.episodes},
-          {"queries", p.queries},   {"accuracy", accuracy}, {"rpe_loss", p.rpe_loss}};
+  return {{"step", p.step},       {"seq_len", p.seq_len}, {"episodes", p.episodes},
+          {"queries", p.queries}, {"accuracy", accuracy}, {"rpe_loss", p.rpe_loss}};
 }
 
 ValidationPoint from_json(const nlohmann::json& j) {
@@ -26,7 +26,8 @@ ValidationPoint from_json(const nlohmann::json& j) {
   p.seq_len = j.at("seq_len").get<int64_t>();
   p.episodes = j.at("episodes").get<int64_t>();
   p.queries = j.at("queries").get<int64_t>();
-  for (size_t k = 0; k < kThresholds.size(); ++k) p.accuracy[k] = j.at("accuracy").at(kThresholds[k].name).get<double>();
+  for (size_t k = 0; k < kThresholds.size(); ++k)
+    p.accuracy[k] = j.at("accuracy").at(kThresholds[k].name).get<double>();
   p.rpe_loss = j.at("rpe_loss").get<double>();
   return p;
 }
@@ -52,8 +53,8 @@ ValidationCurve::ValidationCurve(std::filesystem::path path, std::string metric,
     try {
       point = from_json(nlohmann::json::parse(line));
     } catch (const nlohmann::json::exception& e) {
-      throw std::runtime_error(path_.string() + ":" + std::to_string(line_number) +
-                               ": not a validation point (" + e.what() + ")");
+      throw std::runtime_error(path_.string() + ":" + std::to_string(line_number) + ": not a validation point (" +
+                               e.what() + ")");
     }
     if (point.step > resumed_step) {
       dropped = true;

@@ -16,10 +16,10 @@
 namespace chimera::trainer {
 
 struct ValidationPoint {
-  int64_t step = 0;      // optimizer steps done when validated
-  int64_t seq_len = 0;   // T validated at
-  int64_t episodes = 0;  // episodes scored
-  int64_t queries = 0;   // queries scored
+  int64_t step = 0;                  // optimizer steps done when validated
+  int64_t seq_len = 0;               // T validated at
+  int64_t episodes = 0;              // episodes scored
+  int64_t queries = 0;               // queries scored
   std::array<double, 3> accuracy{};  // % within each of kThresholds (trainer/eval/accuracy.h)
   double rpe_loss = 0;               // L_RPE: the L1 distance of the 12 pose outputs, mean over the queries
 

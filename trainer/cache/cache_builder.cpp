@@ -281,7 +281,8 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
       monitor->metrics().heartbeat();
     }
     if (delay > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay));
-    const bool time_up = config.train.max_minutes > 0 && seconds_since(process_start) >= 60.0 * config.train.max_minutes;
+    const bool time_up =
+        config.train.max_minutes > 0 && seconds_since(process_start) >= 60.0 * config.train.max_minutes;
     if ((launch::stop_requested() || time_up) && c + 1 < chunks.size()) {
       stopped_after = static_cast<int64_t>(c);
       break;

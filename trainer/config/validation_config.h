@@ -13,9 +13,9 @@ namespace chimera::config {
 
 struct ValidationConfig {
   int64_t every_steps = 0;  // 0 = off
-  std::string data;  // the episode file validated on; "" = data.val (held-out scenes)
-  int64_t episodes = 32;  // the first this many of the split (0 = all)
-  int64_t seq_len = 0;    // 0 = the stage's longest training T (train.max_len, distill.max_len)
+  std::string data;         // the episode file validated on; "" = data.val (held-out scenes)
+  int64_t episodes = 32;    // the first this many of the split (0 = all)
+  int64_t seq_len = 0;      // 0 = the stage's longest training T (train.max_len, distill.max_len)
   // rpe_loss: L_RPE, the L1 distance of the 12 pose outputs, mean over the queries (lower is better); accuracy:
   // the 2m/90° accuracy in % (higher is better). Both are recorded; this one decides the plateau.
   std::string metric = "rpe_loss";

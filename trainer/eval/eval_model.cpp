@@ -91,7 +91,8 @@ std::vector<int64_t> episodes_at_least(data::EpisodeDataset& dataset, const std:
   for (int64_t e = 0; e < dataset.num_episodes() && (limit <= 0 || static_cast<int64_t>(episodes.size()) < limit); ++e)
     if (dataset.episode_length(e) >= length) episodes.push_back(e);
   if (episodes.empty()) {
-    throw std::runtime_error(split + " (" + (dataset.files().empty() ? std::string("no file") : dataset.files().front()) +
+    throw std::runtime_error(split + " (" +
+                             (dataset.files().empty() ? std::string("no file") : dataset.files().front()) +
                              "): no episode has " + std::to_string(length) +
                              " steps (make the split with data.episode_length >= " + std::to_string(length) + ")");
   }
@@ -104,8 +105,9 @@ bool rollout_in_bf16(const config::Config& config, const torch::Device& device) 
   const std::string& precision = config.eval.precision;
   if (precision == "fp32") return false;
   if (precision == "bf16" && !device.is_cuda()) {
-    throw std::invalid_argument("eval.precision=bf16: the bf16 student rollout runs on a GPU only, and this eval "
-                                "runs on the CPU; use eval.precision=auto or fp32");
+    throw std::invalid_argument(
+        "eval.precision=bf16: the bf16 student rollout runs on a GPU only, and this eval "
+        "runs on the CPU; use eval.precision=auto or fp32");
   }
   return precision == "bf16" || (config.train.bf16 && device.is_cuda());
 }

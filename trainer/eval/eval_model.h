@@ -17,7 +17,7 @@
 namespace chimera::data {
 class EpisodeDataset;
 class EpisodeFile;
-}
+}  // namespace chimera::data
 
 namespace chimera::trainer {
 

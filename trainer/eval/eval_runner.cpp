@@ -137,7 +137,8 @@ EvalResults run_evaluation(const config::Config& config, const EvalHooks& hooks)
       entry.seq_len = length;
       const auto grid = memory_grid(length);
       const bool is_longest = length == longest;
-      const std::vector<int64_t> episodes = episodes_at_least(*dataset, "eval.split=" + config.eval.split, length, config.eval.episodes);
+      const std::vector<int64_t> episodes =
+          episodes_at_least(*dataset, "eval.split=" + config.eval.split, length, config.eval.episodes);
       for (size_t i = comm->rank(); i < episodes.size(); i += comm->size()) {  // this rank's share
         const int64_t episode = episodes[i];
         if (monitor) monitor->metrics().heartbeat();

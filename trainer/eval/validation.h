@@ -25,8 +25,8 @@ class LiveValidation {
   // `model` from live_teacher / live_student (shared weights). default_seq_len: the stage's longest
   // training T, used when validation.seq_len is 0. Opens the file and picks its episodes now, so
   // a file without episodes that long fails at the start of the run, naming it.
-  LiveValidation(const config::Config& config, LoadedModel model, int64_t default_seq_len,
-                 const torch::Device& device, launch::Communicator& comm);
+  LiveValidation(const config::Config& config, LoadedModel model, int64_t default_seq_len, const torch::Device& device,
+                 launch::Communicator& comm);
   ~LiveValidation();
 
   // The point at optimizer step `step`. The caller puts the model in eval mode.
