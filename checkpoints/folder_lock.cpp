@@ -24,7 +24,7 @@ std::string holder_of(int fd) {
 
 FolderLock::FolderLock(const std::filesystem::path& folder, const std::string& what) {
   std::filesystem::create_directories(folder);
-  const std::string path = (folder / ".lock").string();
+  const std::string path = (folder / kFileName).string();
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) throw std::runtime_error(what + ": cannot open " + path + ": " + std::strerror(errno));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {

@@ -12,6 +12,8 @@ namespace chimera::checkpoints {
 
 class FolderLock {
  public:
+  static constexpr const char* kFileName = ".lock";  // inside the locked folder
+
   // Creates `folder` if needed and locks it; `what` names it in errors ("train.out").
   // Throws std::runtime_error when another process holds it.
   FolderLock(const std::filesystem::path& folder, const std::string& what);

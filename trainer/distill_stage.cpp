@@ -167,11 +167,8 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   setup.log_components = {"rpe", "λ·dist"};  // loss = rpe + λ·dist; the raw L_dist is in the metrics
   TrainingSession session(config, setup, *student, "student");
   if (cached) cached->set_metrics(session.metrics());
-  if (config.validation.every_steps > 0) {
-    auto live = live_student(student, config, device, rollout_in_bf16(config, device));
-    session.set_validation(
-        make_validation(config, std::move(live), config.distill.max_len, device, session.communicator()));
-  }
+  session.set_validation(make_validation(config, live_student(student, config, device, rollout_in_bf16(config, device)),
+                                         config.distill.max_len, device, session.communicator()));
   // Resume (or its refusal) before the run folder gets this run's config.yaml.
   const data::SamplerState start = resume_with_sampler(session);
   prepare_run_dir(config, run_dir, options.print_config);

@@ -7,6 +7,8 @@
 #include <cstring>
 #include <ctime>
 
+#include "launch/world_info.h"
+
 namespace chimera::trainer {
 namespace {
 
@@ -36,9 +38,11 @@ std::string wall_clock() {
 }
 
 bool launched_by_a_launcher() {
-  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "SLURM_STEP_ID"})
-    if (std::getenv(name)) return true;
-  return false;
+  try {
+    return launch::discover_world(launch::process_env()).launcher != launch::Launcher::kSingle;
+  } catch (const launch::LaunchError&) {
+    return true;  // a launcher's variables, malformed (World::init reports them)
+  }
 }
 
 }  // namespace

@@ -34,10 +34,8 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps};
   teacher->to(training_device(config.train));  // before the session's reducer hooks it
   TrainingSession session(config, setup, *teacher, "teacher");
-  if (config.validation.every_steps > 0) {
-    session.set_validation(make_validation(config, live_teacher(teacher, config, config.train.max_len),
-                                           config.train.max_len, session.device(), session.communicator()));
-  }
+  session.set_validation(make_validation(config, live_teacher(teacher, config, config.train.max_len),
+                                         config.train.max_len, session.device(), session.communicator()));
   // Resume (or its refusal) before the run folder gets this run's config.yaml.
   const data::SamplerState start = resume_with_sampler(session);
   prepare_run_dir(config, run_dir, options.print_config);

@@ -6,6 +6,7 @@
 #include <memory>
 #include <set>
 
+#include "checkpoints/folder_lock.h"
 #include "checkpoints/sha256.h"
 #include "data/verified_stamp.h"
 #include "trainer/cache/cache_error.h"
@@ -116,8 +117,8 @@ VerifyReport verify_cache(const fs::path& dir) {
   std::error_code ec;
   for (const auto& file : fs::directory_iterator(dir, ec)) {
     const std::string name = file.path().filename().string();
-    // .lock: checkpoints/folder_lock.h; .verified: require_verified_cache
-    if (name == kManifestFile || name == ".lock" || name == ".verified" || listed.count(name)) continue;
+    const bool ours = name == kManifestFile || name == checkpoints::FolderLock::kFileName || name == kVerifiedStampFile;
+    if (ours || listed.count(name)) continue;
     report.notes.push_back(file.path().string() + ": not part of the cache (ignored)");
   }
   return report;
@@ -126,7 +127,7 @@ VerifyReport verify_cache(const fs::path& dir) {
 void require_verified_cache(const fs::path& dir) {
   std::vector<fs::path> files = {dir / kManifestFile};
   for (const auto& entry : CacheManifest::read(dir).shards) files.push_back(dir / entry.file);
-  const fs::path stamp = dir / ".verified";
+  const fs::path stamp = dir / kVerifiedStampFile;
   if (data::stamp_matches(stamp, files)) return;
   const VerifyReport report = verify_cache(dir);
   if (!report.ok()) {

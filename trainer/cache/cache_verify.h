@@ -25,5 +25,6 @@ VerifyReport verify_cache(const std::filesystem::path& dir);
 // clean verification, and a cache that still has them is not read again. Throws CacheError naming
 // the first problem (and how many more `chimera cache verify` lists).
 void require_verified_cache(const std::filesystem::path& dir);
+inline constexpr const char* kVerifiedStampFile = ".verified";  // DIR/.verified
 
 }  // namespace chimera::trainer::cache

@@ -43,6 +43,17 @@ void write_string_attr(H5::H5Object& obj, const char* name, const std::string& v
   attr.write(type, value);
 }
 
+// A 1-D array of variable-length strings (h5py: f[name].asstr()[:]).
+void write_string_dataset(H5::H5File& file, const char* name, const std::vector<std::string>& values) {
+  H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
+  const hsize_t n = values.size();
+  H5::DataSpace space(1, &n);
+  auto ds = file.createDataSet(name, type, space);
+  std::vector<const char*> ptrs;
+  for (const auto& v : values) ptrs.push_back(v.c_str());
+  ds.write(ptrs.data(), type);
+}
+
 }  // namespace
 
 struct PredictionsWriter::Impl {
@@ -64,16 +75,7 @@ PredictionsWriter::PredictionsWriter(const std::string& path, std::vector<std::s
       const int32_t v = kVersion;
       attr.write(H5::PredType::NATIVE_INT32, &v);
     }
-    // Model names as a 1-D array of variable-length strings (h5py: f["model_names"].asstr()[:]).
-    {
-      H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
-      const hsize_t n = model_names.size();
-      H5::DataSpace space(1, &n);
-      auto ds = impl_->file.createDataSet("model_names", type, space);
-      std::vector<const char*> ptrs;
-      for (const auto& s : model_names) ptrs.push_back(s.c_str());
-      ds.write(ptrs.data(), type);
-    }
+    write_string_dataset(impl_->file, "model_names", model_names);
     for (const auto& c : columns()) {
       const int rank = c.width ? 2 : 1;
       const hsize_t dims[2] = {0, c.width};
@@ -124,13 +126,7 @@ void PredictionsWriter::set_provenance(const std::string& chimera_version,
     throw std::invalid_argument(path_ + ": one checkpoint sha256 per model expected");
   try {
     write_string_attr(impl_->file, "chimera_version", chimera_version);
-    H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
-    const hsize_t n = checkpoint_sha256.size();
-    H5::DataSpace space(1, &n);
-    auto ds = impl_->file.createDataSet("model_checkpoint_sha256", type, space);
-    std::vector<const char*> ptrs;
-    for (const auto& sha : checkpoint_sha256) ptrs.push_back(sha.c_str());
-    ds.write(ptrs.data(), type);
+    write_string_dataset(impl_->file, "model_checkpoint_sha256", checkpoint_sha256);
   } catch (const H5::Exception& e) {
     throw std::runtime_error(path_ + ": cannot write provenance: " + e.getDetailMsg());
   }
