@@ -98,6 +98,7 @@ stage() {
       simulate_file val-curve val "data.episodes=${REPRO_VAL_EPISODES:-64}" \
         "data.episode_length=$(config_key train max_len)" ;;
     encoder)
+      [ "${REPRO_ENCODER_STEPS:-3000}" -eq 0 ] && { echo "repro: encoder: skipped (REPRO_ENCODER_STEPS=0)"; return 0; }
       run_logged encoder "$chimera" pretrain-encoder --config "$config" "${extra[@]}" "${data_keys[@]}" \
         checkpoint.resume=auto "pretrain.out=$root/encoder" "train.steps=${REPRO_ENCODER_STEPS:-3000}" ;;
     calibrate) calibrate ;;

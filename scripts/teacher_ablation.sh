@@ -5,8 +5,11 @@
 # configs/teacher-ablation.txt is the issue-28 set): variant NAME runs in ROOT/NAME with its keys
 # added to REPRO_OVERRIDES. Variants whose data.* keys agree share one data folder
 # (ROOT/data-<hash>), so each data set is simulated once.
-# STAGE is a repro.sh stage. Training stages (teacher, history) run for every variant at once;
-# every other stage (data, eval, eval-train-motion, teacher-check, pack DIR) runs variant after
+# A REPRO_*=VALUE word of a line is an environment variable for that variant's repro.sh (e.g.
+# REPRO_ENCODER_STEPS=0: no pre-trained encoder for it while others have one).
+# STAGE is a repro.sh stage. Training stages (teacher, history) run for every variant at once, and
+# so does a chain "A,B" (each variant runs A then B in its own process: "encoder,teacher" lets one
+# variant pre-train its encoder while another already trains); every other stage (data, eval, eval-train-motion, teacher-check, pack DIR) runs variant after
 # variant, so that variants sharing data never simulate the same file at once. pack DIR packs
 # each variant into DIR/NAME.tar.gz (its runs, logs and eval analyses; predictions.h5 and a
 # pre-trained encoder's checkpoints left out, its encoder.pt kept).
@@ -42,10 +45,13 @@ prepare() {  # NAME: its root, its shared data folder and its step schedule
       $((steps * 4 / 10)) >"$dir/steps.env"
 }
 
-repro() {  # NAME STAGE...: repro.sh in the variant's root with its keys
-  local name=$1
+repro() {  # NAME STAGE...: repro.sh in the variant's root with its keys (REPRO_* words as environment)
+  local name=$1 word config_keys=() env=()
   shift
-  REPRO_ROOT="$root/$name" REPRO_OVERRIDES="${keys[$name]} ${REPRO_OVERRIDES:-}" scripts/repro.sh "$@"
+  for word in ${keys[$name]}; do
+    if [[ $word =~ ^REPRO_[A-Z_]+= ]]; then env+=("$word"); else config_keys+=("$word"); fi
+  done
+  env "${env[@]}" REPRO_ROOT="$root/$name" REPRO_OVERRIDES="${config_keys[*]} ${REPRO_OVERRIDES:-}" scripts/repro.sh "$@"
 }
 
 summarise() {  # every variant's prior_baseline.md of eval folder $1, one after another
@@ -64,9 +70,10 @@ rc=0
 while [ $# -gt 0 ]; do
   stage=$1
   case "$stage" in
-    teacher | history)
+    teacher | history | *,*)
       pids=()
-      for name in "${names[@]}"; do repro "$name" "$stage" & pids+=($!); done
+      IFS=, read -ra chain <<<"$stage"
+      for name in "${names[@]}"; do repro "$name" "${chain[@]}" & pids+=($!); done
       for pid in "${pids[@]}"; do wait "$pid" || rc=1; done ;;
     pack)
       out=${2:?pack DIR}

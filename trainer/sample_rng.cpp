@@ -37,6 +37,17 @@ torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t m
   return torch::tensor(offsets, torch::kLong);
 }
 
+torch::Tensor per_sample_log_uniform(const std::vector<int64_t>& episodes, double max_factor, uint64_t seed,
+                                     int64_t step) {
+  const double span = std::log(max_factor);
+  std::vector<float> factors;
+  for (int64_t episode : episodes) {
+    data::Rng rng(data::mix_seed(seed, static_cast<uint64_t>(step), static_cast<uint64_t>(episode), 0x7363ULL));
+    factors.push_back(static_cast<float>(std::exp(rng.uniform(-span, span))));
+  }
+  return torch::tensor(factors, torch::kFloat32);
+}
+
 torch::Tensor per_sample_frame_mask(const std::vector<int64_t>& episodes, int64_t frames, double p, uint64_t seed,
                                     int64_t step) {
   std::vector<torch::Tensor> rows;

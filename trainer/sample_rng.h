@@ -29,6 +29,11 @@ torch::Tensor per_sample_offsets(const std::vector<int64_t>& episodes, int64_t m
 torch::Tensor per_sample_frame_mask(const std::vector<int64_t>& episodes, int64_t frames, double p, uint64_t seed,
                                     int64_t step);
 
+// (B) float: sample b's factor exp(u), u uniform in [-ln max_factor, ln max_factor], from a
+// generator seeded by (seed, step, episodes[b]). max_factor 1 gives ones.
+torch::Tensor per_sample_log_uniform(const std::vector<int64_t>& episodes, double max_factor, uint64_t seed,
+                                     int64_t step);
+
 // The factor that turns this rank's mean over its `valid` queries into its share
 // of the global mean over every rank's valid queries (the reducer then averages
 // over ranks): local_valid * world / global_valid. One all-reduce of a count.

@@ -57,10 +57,18 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
           odometry = odometry.masked_fill(dropped.unsqueeze(-1), 0.0);
           odometry.select(-1, 3).masked_fill_(dropped, 1.0);  // identity: t = 0, q = (1, 0, 0, 0)
         }
+        torch::Tensor query_translation = q.translation;  // (B, Q, 3)
+        if (config.train.translation_scale_max > 1) {
+          const auto scale = per_sample_log_uniform(batch.episodes, config.train.translation_scale_max,
+                                                    config.train.seed, step);  // (B)
+          odometry = odometry.clone();
+          odometry.narrow(-1, 0, 3).mul_(scale.view({-1, 1, 1}));
+          query_translation = query_translation * scale.view({-1, 1, 1});
+        }
         odometry = odometry.to(device, true);
         const auto goals = data::normalize_on_device(q.images, device, q.valid);  // (B, Q, 3, S, S)
         // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
-        const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));
+        const auto target = models::pack_pose12(query_translation.to(device, true), q.rotation.to(device, true));
         const auto valid = q.valid.to(device, true);
         const int64_t patches = (goals.size(3) / patch) * (goals.size(4) / patch);
         const auto mask = data::to_device_async(per_sample_patch_mask(batch.episodes, goals.size(1), patches,

@@ -69,6 +69,7 @@ def test_overrides_apply_in_order(chimera, configs):
         (["--config", "."], [".: is a directory, not a config file"]),
         (["model.teacher.timestep_index=relative"], ["model.teacher.timestep_index", "absolute|age"]),
         (["train.odometry_dropout=1"], ["train.odometry_dropout", "[0, 1)"]),
+        (["train.translation_scale_max=0.5"], ["train.translation_scale_max", ">= 1"]),
         (["cache.stride=60"], ["cache.stride", "no sequence length", "distill.segments"]),
         (["distill.memory_map=affine"], ["distill.memory_map", "auto|linear"]),
         (["distill.rpe_reduction=max"], ["distill.rpe_reduction", "mean|sum"]),

@@ -69,3 +69,24 @@ def test_a_bad_variants_file_is_refused_naming_it(tmp_path):
     bad.write_text("no/slash allowed\n")
     r = ablation(bad, tmp_path / "abl", "data")
     assert r.returncode == 2 and "bad.txt" in r.stderr and "no/slash" in r.stderr, r.stderr
+
+
+def test_a_chain_stage_pretrains_only_the_variants_that_ask_for_an_encoder(tmp_path):
+    """"encoder,teacher" runs per variant in its own process; REPRO_ENCODER_STEPS=0 on a line skips
+    that variant's pre-training, so its teacher starts from random weights while the other's loads
+    the encoder it pre-trained."""
+    variants = tmp_path / "variants.txt"
+    variants.write_text("scratch REPRO_ENCODER_STEPS=0 train.timestep_offset_max=5\n"
+                        "pretrained REPRO_ENCODER_STEPS=2 train.timestep_offset_max=5\n")
+    root = tmp_path / "abl"
+    r = ablation(variants, root, "data", "encoder,teacher")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    assert "repro: encoder: skipped (REPRO_ENCODER_STEPS=0)" in r.stdout, r.stdout
+    assert not (root / "scratch" / "encoder").exists()
+    assert (root / "pretrained" / "encoder" / "encoder.pt").is_file()
+    configs = {name: yaml.safe_load((root / name / "teacher" / "config.yaml").read_text()) for name in
+               ("scratch", "pretrained")}
+    assert configs["scratch"]["model"]["encoder"]["weights"] in ("", None)
+    assert configs["pretrained"]["model"]["encoder"]["weights"] == str(root / "pretrained" / "encoder" / "encoder.pt")
+    # the REPRO_* word is environment, not a config key
+    assert "REPRO_ENCODER_STEPS" not in (root / "scratch" / "teacher" / "config.yaml").read_text()

@@ -98,20 +98,23 @@ def test_a_run_resumed_on_another_number_of_ranks_ends_as_the_uninterrupted_one(
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
-def test_timestep_offsets_and_odometry_dropout_are_per_sample_and_rank_independent(work):
+def test_timestep_offsets_odometry_dropout_and_world_scale_are_per_sample_and_rank_independent(work):
     """The teacher's training augmentations of issue 28 (random timestep offsets on the age index,
-    odometry dropout): drawn per sample from (seed, step, episode), so 2 ranks train exactly as 1;
+    odometry dropout, the world-scale ablation): drawn per sample from (seed, step, episode), so 2 ranks train exactly as 1;
     and each changes the training (a run without it ends elsewhere)."""
     common = ["train.steps=3", "train.batch_size=4", *EQUIVALENCE, "model.teacher.timestep_index=age",
               "model.encoder.odom_embed=linear", "model.encoder.odom_scale_m=0.1"]
     offsets, dropout = "train.timestep_offset_max=50", "train.odometry_dropout=0.3"
-    train(work, "train-teacher", *common, offsets, dropout, "train.out=runs/aug-1")
-    train(work, "train-teacher", *common, offsets, dropout, "train.out=runs/aug-2", ranks=2)
-    train(work, "train-teacher", *common, offsets, "train.out=runs/aug-no-dropout")
-    train(work, "train-teacher", *common, dropout, "train.out=runs/aug-no-offsets")
+    scale = "train.translation_scale_max=3"
+    train(work, "train-teacher", *common, offsets, dropout, scale, "train.out=runs/aug-1")
+    train(work, "train-teacher", *common, offsets, dropout, scale, "train.out=runs/aug-2", ranks=2)
+    train(work, "train-teacher", *common, offsets, scale, "train.out=runs/aug-no-dropout")
+    train(work, "train-teacher", *common, dropout, scale, "train.out=runs/aug-no-offsets")
+    train(work, "train-teacher", *common, offsets, dropout, "train.out=runs/aug-no-scale")
     assert max_abs_diff(work, "runs/aug-1", "runs/aug-2") <= 1e-5
     assert max_abs_diff(work, "runs/aug-1", "runs/aug-no-dropout") > 1e-4
     assert max_abs_diff(work, "runs/aug-1", "runs/aug-no-offsets") > 1e-4
+    assert max_abs_diff(work, "runs/aug-1", "runs/aug-no-scale") > 1e-4
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")

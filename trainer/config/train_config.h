@@ -33,6 +33,11 @@ struct TrainConfig {
   // Teacher: each frame's odometry is replaced by the identity (no motion reported) with this
   // probability in training, so the model learns to read motion from the images too.
   double odometry_dropout = 0.0;
+  // Teacher, a labelled ablation (not the paper's recipe): each training sequence's world is
+  // scaled by a per-sample factor drawn log-uniformly from [1/this, this] (1 = off): odometry
+  // translations and query positions together, so the odometry path sees step lengths beyond
+  // the one trained action. Rotations are left alone (no world scaling changes an angle).
+  double translation_scale_max = 1.0;
   double rpe_weight = 1.0;
   double mim_weight = 1.0;
   bool bf16 = true;  // autocast on GPU; ignored on CPU
@@ -73,6 +78,9 @@ struct TrainConfig {
             "teacher: per-sample random offset in [0, this] added to the timestep indices in training (0 = off)");
     v.field("odometry_dropout", odometry_dropout,
             "teacher: probability that a training frame's odometry reads as the identity (0 = off)");
+    v.field("translation_scale_max", translation_scale_max,
+            "teacher ablation: per-sample world scale, log-uniform in [1/this, this], on odometry and query "
+            "translations (1 = off)");
     v.field("rpe_weight", rpe_weight, "weight of L_RPE");
     v.field("mim_weight", mim_weight, "weight of L_MIM (teacher)");
     v.field("bf16", bf16, "bf16 autocast on GPU");
@@ -106,6 +114,7 @@ struct TrainConfig {
     c.positive("queries", queries);
     c.non_negative("timestep_offset_max", timestep_offset_max);
     c.require(odometry_dropout >= 0 && odometry_dropout < 1, "odometry_dropout", "must be in [0, 1)", odometry_dropout);
+    c.require(translation_scale_max >= 1, "translation_scale_max", "must be >= 1 (1 = off)", translation_scale_max);
     c.non_negative("rpe_weight", rpe_weight);
     c.non_negative("mim_weight", mim_weight);
     c.positive("log_every", log_every);
