@@ -1,6 +1,9 @@
 #include "models/history_transformer.h"
 
+#include <c10/core/impl/LocalDispatchKeySet.h>
+
 #include "models/init.h"
+#include "models/pose.h"
 #include "models/timestep_embedding.h"
 
 namespace chimera::models {
@@ -11,7 +14,12 @@ HistoryTransformerImpl::HistoryTransformerImpl(const HistoryTransformerOptions& 
               o.dim, ")");
   TORCH_CHECK(o.dim % 2 == 0, "HistoryTransformer: dim must be even (sinusoidal embedding), got ", o.dim);
   TORCH_CHECK(!o.bottleneck || o.tokens > 0, "HistoryTransformer: tokens must be > 0 with a bottleneck");
-  input_proj_ = register_module("input_proj", make_linear(o.obs_dim, o.dim));
+  TORCH_CHECK(!o.pose_embedding || o.obs_dim > kFramePoseChannels,
+              "HistoryTransformer: pose_embedding needs obs_dim > ", kFramePoseChannels);
+  const int64_t features = o.obs_dim - (o.pose_embedding ? kFramePoseChannels : 0);
+  input_proj_ = register_module("input_proj", make_linear(features, o.dim));
+  if (o.pose_embedding)
+    pose_embed_ = register_module("pose_embed", Mlp(MlpOptions{kFramePoseChannels, o.dim, o.dim}));
   if (o.bottleneck) {
     bottleneck_tokens_ = register_parameter("bottleneck_tokens", torch::zeros({o.tokens, o.dim}));
     trunc_normal_(bottleneck_tokens_);
@@ -33,6 +41,16 @@ torch::Tensor HistoryTransformerImpl::timestep_index(int64_t batch, int64_t fram
   return (newest.unsqueeze(1) - steps.unsqueeze(0)).clamp_min(0);  // padded frames (negative age) -> 0
 }
 
+torch::Tensor poses_relative_to_newest(const torch::Tensor& poses, const torch::Tensor& lengths) {
+  const c10::impl::ExcludeDispatchKeyGuard no_autocast(c10::autocast_dispatch_keyset);  // pose math in float32
+  const auto p = poses.to(torch::kFloat32);
+  const int64_t b = p.size(0), t = p.size(1);
+  const auto last = lengths.defined() ? lengths.to(p.device(), torch::kLong) - 1
+                                      : torch::full({b}, t - 1, torch::TensorOptions().dtype(torch::kLong).device(p.device()));
+  const auto newest = p.gather(1, last.view({b, 1, 1}).expand({b, 1, kFramePoseChannels}));  // (B, 1, 7)
+  return pose_relative(newest.expand_as(p), p);
+}
+
 HistoryTransformerOutput HistoryTransformerImpl::forward(const torch::Tensor& obs, const torch::Tensor& lengths,
                                                          int64_t first_step, const torch::Tensor& step_offsets) {
   TORCH_CHECK(obs.dim() == 3 && obs.size(2) == options.obs_dim, "HistoryTransformer: obs must be (B, T, ",
@@ -49,7 +67,13 @@ HistoryTransformerOutput HistoryTransformerImpl::forward(const torch::Tensor& ob
                 b, "), got ", step_offsets.sizes());
     index = index + step_offsets.to(dev, torch::kLong).unsqueeze(1);
   }
-  auto x = input_proj_(obs) + sinusoidal_embedding(index, e, options.timestep_base).to(obs.dtype());  // (B, T, E)
+  const int64_t features = options.obs_dim - (options.pose_embedding ? kFramePoseChannels : 0);
+  auto x = input_proj_(obs.narrow(2, 0, features)) +
+           sinusoidal_embedding(index, e, options.timestep_base).to(obs.dtype());  // (B, T, E)
+  if (options.pose_embedding) {
+    const auto poses = obs.narrow(2, features, kFramePoseChannels);  // (B, T, 7) in the first frame
+    x = x + pose_embed_(poses_relative_to_newest(poses, lengths)).to(x.dtype());
+  }
 
   torch::Tensor frame_valid;  // (B, T)
   if (lengths.defined()) {

@@ -7,6 +7,11 @@
 //                                   longer history than in training only adds older indices)
 //   offset_b: 0, or per sample in training (random offsets, so indices past the longest training
 //   length are seen before a longer test sequence needs them)
+//   pose_embedding (ablation): obs ends in kFramePoseChannels = 7 channels, each frame's pose p_t
+//     in the sequence's first frame (integrated from the odometry, TeacherModel::encode_frames);
+//     x_t += pose_embed(p_newest^-1 ∘ p_t), the frame's pose relative to the prefix's newest frame
+//     (translation in metres), so every heading it reads lies in [-pi, pi] whatever the turn per
+//     step, as the age index makes every age one seen in training
 //   LBHT: the S learned bottleneck tokens are appended after the T frames
 //   layers pre-LN blocks, final norm
 // Attention:
@@ -21,11 +26,15 @@
 #include <torch/torch.h>
 
 #include "models/linear.h"
+#include "models/mlp.h"
 
 #include "models/pose_decoder.h"
 #include "models/transformer_block.h"
 
 namespace chimera::models {
+
+// Channels of the frame pose (t xyz, q wxyz) at the end of obs when pose_embedding is on.
+inline constexpr int64_t kFramePoseChannels = 7;
 
 struct HistoryTransformerOptions {
   int64_t obs_dim = 4160;
@@ -38,6 +47,7 @@ struct HistoryTransformerOptions {
   bool causal = false;
   double timestep_base = 10000.0;
   bool timestep_age = false;  // index frames by age (len_b − t) instead of t; see above
+  bool pose_embedding = false;  // obs_dim includes the kFramePoseChannels frame pose; see above
 };
 
 struct HistoryTransformerOutput {
@@ -45,6 +55,10 @@ struct HistoryTransformerOutput {
   torch::Tensor frame_valid; // (B, T) bool, t < lengths[b]
   torch::Tensor bottleneck;  // (B, S, E) B̃ (LBHT), undefined otherwise
 };
+
+// poses (B, T, 7) in one frame, lengths (B) (undefined = all T) -> (B, T, 7): each pose in the
+// frame of sample b's newest pose poses[b, lengths[b] - 1], computed in float32.
+torch::Tensor poses_relative_to_newest(const torch::Tensor& poses, const torch::Tensor& lengths = {});
 
 class HistoryTransformerImpl : public torch::nn::Module {
  public:
@@ -66,7 +80,8 @@ class HistoryTransformerImpl : public torch::nn::Module {
                                torch::Device device) const;
 
   HistoryTransformerOptions options;
-  Linear input_proj_{nullptr};  // obs_dim -> E
+  Linear input_proj_{nullptr};  // obs_dim (less the frame pose) -> E
+  Mlp pose_embed_{nullptr};     // pose_embedding only: 7 -> E -> E
   torch::Tensor bottleneck_tokens_;        // (S, E), LBHT only
   torch::nn::ModuleList blocks_{nullptr};
   torch::nn::LayerNorm norm_{nullptr};

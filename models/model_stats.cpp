@@ -90,7 +90,9 @@ double student_memory_readout_flops(const StudentMemoryOptions& o) {
 
 double history_transformer_flops(const HistoryTransformerOptions& o, int64_t frames) {
   const int64_t tokens = frames + (o.bottleneck ? o.tokens : 0);
-  return linear(frames, o.obs_dim, o.dim) + d(o.layers) * transformer_block_flops(o.dim, tokens, o.mlp_ratio);
+  const double pose = o.pose_embedding ? linear(frames, kFramePoseChannels, o.dim) + linear(frames, o.dim, o.dim) : 0.0;
+  return linear(frames, o.obs_dim - (o.pose_embedding ? kFramePoseChannels : 0), o.dim) + pose +
+         d(o.layers) * transformer_block_flops(o.dim, tokens, o.mlp_ratio);
 }
 
 double pose_decoder_flops(const PoseDecoderOptions& o, int64_t memory_tokens, int64_t queries) {

@@ -1,10 +1,16 @@
 #include "models/teacher_model.h"
 
+#include <c10/core/impl/LocalDispatchKeySet.h>
+
+#include "models/pose.h"
+
 namespace chimera::models {
 
 TeacherModelImpl::TeacherModelImpl(const TeacherModelOptions& o) : options(o) {
-  TORCH_CHECK(o.transformer.obs_dim == o.obs.out_dim(), "TeacherModel: transformer.obs_dim (", o.transformer.obs_dim,
-              ") must equal the observation token width (", o.obs.out_dim(), ")");
+  const int64_t pose_channels = o.transformer.pose_embedding ? kFramePoseChannels : 0;
+  TORCH_CHECK(o.transformer.obs_dim == o.obs.out_dim() + pose_channels, "TeacherModel: transformer.obs_dim (",
+              o.transformer.obs_dim, ") must equal the observation token width (", o.obs.out_dim(), ") plus ",
+              pose_channels, " frame-pose channels");
   TORCH_CHECK(o.decoder.memory_dim == o.transformer.dim && o.mim.memory_dim == o.transformer.dim,
               "TeacherModel: decoder and MIM memory_dim must equal transformer.dim (", o.transformer.dim, ")");
   TORCH_CHECK(o.decoder.goal_encoder.mask_token, "TeacherModel: the goal encoder needs a mask_token for MIM");
@@ -15,6 +21,15 @@ TeacherModelImpl::TeacherModelImpl(const TeacherModelOptions& o) : options(o) {
   transformer_ = register_module("transformer", HistoryTransformer(o.transformer));
   decoder_ = register_module("decoder", PoseDecoder(o.decoder));
   mim_head_ = register_module("mim_head", MimHead(o.mim));
+}
+
+torch::Tensor TeacherModelImpl::encode_frames(const torch::Tensor& images, const torch::Tensor& odometry) {
+  auto obs = obs_encoder_->encode_sequence(images, odometry);
+  if (!options.transformer.pose_embedding) return obs;
+  const c10::impl::ExcludeDispatchKeyGuard no_autocast(c10::autocast_dispatch_keyset);  // 800 composed steps in float32
+  const auto u = odometry.to(torch::kFloat32);
+  const auto poses = integrate_odometry(identity_pose({u.size(0)}, u.options()), u);  // (B, T, 7)
+  return torch::cat({obs.to(torch::kFloat32), poses}, 2);
 }
 
 torch::Tensor TeacherModelImpl::mim(const MemoryTokens& memory, const torch::Tensor& goal_images,

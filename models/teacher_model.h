@@ -35,10 +35,10 @@ class TeacherModelImpl : public torch::nn::Module {
  public:
   explicit TeacherModelImpl(const TeacherModelOptions& options);
 
-  // images (B, T, 3, H, W), odometry (B, T, 7) -> (B, T, obs_dim)
-  torch::Tensor encode_frames(const torch::Tensor& images, const torch::Tensor& odometry) {
-    return obs_encoder_->encode_sequence(images, odometry);
-  }
+  // images (B, T, 3, H, W), odometry (B, T, 7) -> (B, T, obs_dim): õ_t, and with
+  // transformer.pose_embedding each frame's pose in the first frame, integrated from the odometry
+  // (float32; odometry[:, 0] is the identity), as the last kFramePoseChannels channels.
+  torch::Tensor encode_frames(const torch::Tensor& images, const torch::Tensor& odometry);
   // obs (B, T, obs_dim), lengths (B) -> B̃ (B, S, E)   (LBHT only)
   torch::Tensor bottleneck(const torch::Tensor& obs, const torch::Tensor& lengths = {}) {
     return transformer_->bottleneck(obs, lengths);

@@ -82,8 +82,9 @@ std::string response(const std::string &status, const std::string &type,
 
 MetricsExporter::MetricsExporter(std::shared_ptr<prometheus::Registry> registry,
                                  const std::string &bind, int port,
-                                 bool next_free_port, double client_timeout_s)
-    : registry_(std::move(registry)), bind_(bind),
+                                 bool next_free_port, double client_timeout_s,
+                                 std::function<void()> before_collect)
+    : registry_(std::move(registry)), before_collect_(std::move(before_collect)), bind_(bind),
       client_timeout_s_(client_timeout_s) {
   if (!registry_)
     throw std::invalid_argument("MetricsExporter: null registry");
@@ -202,6 +203,8 @@ void MetricsExporter::handle(int client) {
     send_all(client, response("405 Method Not Allowed", "text/plain",
                               "GET /metrics\n", false));
   } else if (path == "/metrics") {
+    if (before_collect_)
+      before_collect_();
     const std::string body =
         prometheus::TextSerializer().Serialize(registry_->Collect());
     send_all(client,

@@ -12,6 +12,7 @@
 // `client_timeout_s`, so idle or slow clients never delay a scrape. The
 // registry and text serialization are prometheus-cpp's (thread-safe).
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -35,9 +36,12 @@ public:
   // nothing free was found) or the address does not resolve.
   // A client that sends its request or takes the response slower than
   // `client_timeout_s` is dropped.
+  // `before_collect` (optional) runs before each /metrics response is
+  // serialized (ProcessMetrics::refresh), on the connection's thread.
   MetricsExporter(std::shared_ptr<prometheus::Registry> registry,
                   const std::string &bind, int port, bool next_free_port,
-                  double client_timeout_s = 2.0);
+                  double client_timeout_s = 2.0,
+                  std::function<void()> before_collect = {});
   ~MetricsExporter(); // stops serving and closes the port
   MetricsExporter(const MetricsExporter &) = delete;
   MetricsExporter &operator=(const MetricsExporter &) = delete;
@@ -52,6 +56,7 @@ private:
   void handle(int client);
 
   std::shared_ptr<prometheus::Registry> registry_;
+  std::function<void()> before_collect_;
   std::string bind_;
   int port_ = 0;
   int listen_fd_ = -1;

@@ -6,6 +6,7 @@
 
 #include "monitoring/file_sd.h"
 #include "monitoring/metrics_exporter.h"
+#include "monitoring/process_metrics.h"
 #include "monitoring/pushgateway_pusher.h"
 
 namespace chimera::monitoring {
@@ -21,10 +22,17 @@ Monitor::Monitor(const MonitorOptions &options, const RankInfo &rank,
   MetricLabels labels{options_.job, stage_name(stage_), rank_.rank, rank_.host};
   metrics_ = std::make_unique<TrainingMetrics>(registry_, labels,
                                                options_.checkpoint_every_steps);
+  process_ = std::make_shared<ProcessMetrics>(
+      *registry_, std::map<std::string, std::string>{
+                      {"job", labels.job},
+                      {"stage", labels.stage},
+                      {"rank", std::to_string(labels.rank)},
+                      {"host", labels.host}});
+  ProcessMetrics *process = process_.get(); // outlives exporter and pusher
   if (options_.enabled) {
     exporter_ = std::make_unique<MetricsExporter>(
         registry_, options_.bind, options_.port + rank_.local_rank,
-        options_.next_free_port);
+        options_.next_free_port, 2.0, [process] { process->refresh(); });
   }
   if (!options_.pushgateway.empty()) {
     PushgatewayPusher::Options push;
@@ -34,6 +42,7 @@ Monitor::Monitor(const MonitorOptions &options, const RankInfo &rank,
                      {"rank", std::to_string(rank_.rank)}};
     push.every_s = options_.push_every_s;
     push.final_timeout_s = options_.push_timeout_s;
+    push.before_push = [process] { process->refresh(); };
     TrainingMetrics *m =
         metrics_.get(); // outlives the pusher: reset first in finish()
     pusher_ = std::make_unique<PushgatewayPusher>(

@@ -24,6 +24,7 @@ class Registry;
 namespace chimera::monitoring {
 
 class MetricsExporter;
+class ProcessMetrics;
 class PushgatewayPusher;
 
 class Monitor {
@@ -69,6 +70,7 @@ private:
   Logger log_;
   std::shared_ptr<prometheus::Registry> registry_;
   std::unique_ptr<TrainingMetrics> metrics_;
+  std::shared_ptr<ProcessMetrics> process_;
   std::unique_ptr<MetricsExporter> exporter_;
   std::unique_ptr<PushgatewayPusher> pusher_;
 };

@@ -18,6 +18,7 @@ struct PushgatewayPusher::State {
   std::string address;
   double every_s = 0;
   std::function<void()> on_failure;
+  std::function<void()> before_push;
   Logger log;
 
   std::mutex mutex;
@@ -32,6 +33,8 @@ struct PushgatewayPusher::State {
 
   // One push; reports a failure through the callbacks unless abandoned.
   bool push_once() {
+    if (before_push)
+      before_push();
     const int code = gateway->Push(); // blocking curl call, no lock held
     const bool success = code >= 200 && code < 300;
     (success ? ok : failed)++;
@@ -97,6 +100,7 @@ PushgatewayPusher::PushgatewayPusher(
   state_->address = address;
   state_->every_s = options.every_s;
   state_->on_failure = std::move(on_failure);
+  state_->before_push = options.before_push;
   state_->log = std::move(log);
   final_timeout_s_ = options.final_timeout_s;
   std::thread([state = state_] {

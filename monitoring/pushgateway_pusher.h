@@ -26,6 +26,7 @@ public:
         grouping; // e.g. stage, rank: one group per rank
     double every_s = 0;
     double final_timeout_s = 10;
+    std::function<void()> before_push; // optional: runs before every push
   };
 
   // Throws std::invalid_argument for an address without a port.

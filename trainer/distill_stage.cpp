@@ -8,6 +8,7 @@
 #include "launch/world.h"
 #include "models/losses.h"
 #include "models/student_update_graph.h"
+#include "models/train_flops.h"
 #include "trainer/autocast.h"
 #include "trainer/eval/validation.h"
 #include "trainer/cache/cached_teacher_targets.h"
@@ -138,6 +139,9 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   }
   out.sequences = batch_size;
   out.frames = batch_size * batch.length;
+  out.flops = static_cast<double>(batch_size) *
+              models::student_train_flops(student->options, batch.length, static_cast<int64_t>(ends.size()),
+                                          batch.queries.empty() ? 0 : batch.queries.front().images.size(1));
   return out;
 }
 

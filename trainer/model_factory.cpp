@@ -124,7 +124,8 @@ models::TeacherModelOptions teacher_options(const config::Config& c) {
   const auto& d = c.model.decoder;
   models::TeacherModelOptions o;
   o.obs = observation_encoder_options(c);
-  o.transformer.obs_dim = o.obs.out_dim();
+  o.transformer.pose_embedding = t.pose_embedding == "newest";
+  o.transformer.obs_dim = o.obs.out_dim() + (o.transformer.pose_embedding ? models::kFramePoseChannels : 0);
   o.transformer.dim = t.dim;
   o.transformer.layers = t.layers;
   o.transformer.heads = t.heads;

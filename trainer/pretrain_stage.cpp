@@ -6,6 +6,7 @@
 
 #include "data/host_to_device.h"
 #include "data/image_norm.h"
+#include "models/train_flops.h"
 #include "models/vit_weights.h"
 #include "trainer/autocast.h"
 #include "trainer/model_factory.h"
@@ -65,6 +66,7 @@ int run_encoder_pretraining(const config::Config& config, const StageOptions& op
         out.components = {{"mim", mim.detach()}};
         out.sequences = b;
         out.frames = b * t;
+        out.flops = static_cast<double>(b * t) * models::encoder_pretrain_flops(model->vit_->options);
         out.data_wait_s = loader.last_data_wait_seconds();
         return out;
       },

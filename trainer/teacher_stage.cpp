@@ -5,6 +5,7 @@
 #include "data/host_to_device.h"
 #include "data/image_norm.h"
 #include "models/losses.h"
+#include "models/train_flops.h"
 #include "trainer/autocast.h"
 #include "trainer/eval/validation.h"
 #include "trainer/model_factory.h"
@@ -98,6 +99,8 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
         out.components = {{"rpe", rpe.detach()}, {"mim", mim.detach()}};
         out.sequences = batch.rgb.size(0);
         out.frames = batch.rgb.size(0) * batch.length;
+        out.flops = static_cast<double>(batch.rgb.size(0)) *
+                    models::teacher_train_flops(teacher->options, batch.length, goals.size(1));
         out.data_wait_s = loader.last_data_wait_seconds();
         return out;
       },

@@ -23,6 +23,7 @@
 #include "trainer/grad_reducer.h"
 #include "trainer/host_readback.h"
 #include "trainer/optimizer.h"
+#include "trainer/peak_flops.h"
 
 namespace chimera::trainer {
 namespace {
@@ -152,6 +153,7 @@ TrainingSession::TrainingSession(const config::Config& config, SessionSetup setu
   checkpointer_ = std::make_unique<checkpoints::Checkpointer>(checkpoint_options, collective_over(cpu_comm_));
 
   monitor_ = start_monitor(config, *cpu_comm_, setup_.stage, config.checkpoint.every_steps);
+  peak_flops_ = peak_flops_for(config.monitoring.peak_flops, device_name(device_));
   ProgressOptions progress;
   progress.stage = progress_name();
   progress.total_steps = budget_.total_steps;
@@ -252,6 +254,7 @@ struct TrainingSession::PendingStep {
   std::vector<std::string> names;  // loss components, in the order of `values` after the loss
   HostReadback values;             // (names + 3,) float64: loss, components..., grad norm, skipped
   int64_t local_sequences = 0, local_frames = 0;
+  double local_flops = 0;
 };
 
 void TrainingSession::resolve(PendingStep& pending) {
@@ -283,6 +286,8 @@ void TrainingSession::resolve(PendingStep& pending) {
     stats.data_wait_seconds = report.data_wait_s;
     stats.allreduce_exposed_seconds = report.exposed_allreduce_s;
     stats.skipped = !applied;
+    if (peak_flops_ > 0 && pending.local_flops > 0 && report.step_s > 0)
+      stats.mfu = pending.local_flops / report.step_s / peak_flops_;
     monitor_->metrics().on_step(stats);
     monitor_->metrics().set_run_steps(report.step, budget_.total_steps);
     report_gpu_memory(device_, monitor_->metrics());
@@ -387,6 +392,7 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
         torch::cat({stacked, grad_norm.to(torch::kFloat64).reshape({1}), found_inf.to(torch::kFloat64).reshape({1})}));
     pending->local_sequences = out.sequences;
     pending->local_frames = out.frames;
+    pending->local_flops = out.flops;
 
     // Ranks see signals and the clock at different moments: agree first.
     const bool stop = launch::any_rank_flagged(*cpu_comm_, launch::stop_requested() || time_is_up());

@@ -81,6 +81,7 @@ struct StepOutput {
   int64_t sequences = 0;  // sequences this rank processed
   int64_t frames = 0;     // frames this rank encoded
   double data_wait_s = 0;  // time blocked waiting for the batch
+  double flops = 0;  // model FLOPs of this rank's step (models/train_flops.h); 0 = not counted, no MFU
 };
 
 struct SessionSetup {
@@ -165,6 +166,7 @@ class TrainingSession {
   std::unique_ptr<ValidationCurve> curve_;  // rank 0, while validating
   int64_t start_step_ = 0;
   int restore_rank_ = 0;
+  double peak_flops_ = 0;  // what MFU is measured against (0: no MFU)
   std::chrono::steady_clock::time_point started_;
 };
 

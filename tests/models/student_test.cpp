@@ -4,6 +4,7 @@
 
 #include "models/model_stats.h"
 #include "models/student_model.h"
+#include "tests/models/measured_flops.h"
 #include "tests/models/tiny_models.h"
 
 namespace chimera::models {
@@ -80,13 +81,29 @@ TEST(Kinaema, UpdateIsStatelessAndConstantSize) {
   EXPECT_TRUE(k->buffers().empty());
 }
 
-TEST(Kinaema, UpdateFlopsDoNotDependOnSequenceLength) {
-  // The analytic cost only depends on sizes; at paper size it is dominated by the 3 blocks.
-  KinaemaOptions o;
-  const double per_step = kinaema_update_flops(o);
+TEST(Kinaema, UpdateFlopsAreWhatTheUpdateRunsAndGrowLinearlyWithTheSequence) {
+  // The analytic cost (models/model_stats.h) against the matmuls a rollout actually runs: one
+  // update costs exactly kinaema_update_flops, and T updates T times that (O(1) per step, T = 3 and
+  // T = 7 measured, not assumed). Batch 1: the estimates are per sequence.
+  torch::manual_seed(3);
+  Kinaema k(tiny_kinaema_options());
+  torch::NoGradGuard no_grad;
+  auto rollout = [&](int64_t steps) {
+    return testing::measured_matmul_flops([&] {
+      auto m = k->init_memory(1);
+      for (int64_t t = 0; t < steps; ++t) m = k->update(m, torch::randn({1, k->options.obs_dim}));
+    });
+  };
+  const double per_step = kinaema_update_flops(k->options);
+  EXPECT_GT(per_step, 0);
+  EXPECT_DOUBLE_EQ(rollout(1), per_step);
+  EXPECT_DOUBLE_EQ(rollout(3), 3 * per_step);
+  EXPECT_DOUBLE_EQ(rollout(7), 7 * per_step);
+  // At paper size the three blocks dominate, the correction and the gates add the rest.
+  KinaemaOptions paper;
   const double blocks = 3 * transformer_block_flops(3072, 20, 4.0);
-  EXPECT_GT(per_step, blocks);
-  EXPECT_DOUBLE_EQ(per_step, blocks + 2.0 * 20 * 3072 * 3072 + 2.0 * 4160 * 3072 + 3 * 2 * (2.0 * 20 * 3072 * 9216));
+  EXPECT_DOUBLE_EQ(kinaema_update_flops(paper),
+                   blocks + 2.0 * 20 * 3072 * 3072 + 2.0 * 4160 * 3072 + 3 * 2 * (2.0 * 20 * 3072 * 9216));
 }
 
 TEST(GruGate, SharedAcrossSlotsAndHandChecked) {

@@ -6,6 +6,7 @@
 
 #include "models/losses.h"
 #include "models/model_stats.h"
+#include "models/pose.h"
 #include "models/teacher_model.h"
 #include "models/timestep_embedding.h"
 #include "tests/models/tiny_models.h"
@@ -252,6 +253,83 @@ TEST(MimHead, RandomPatchMaskCounts) {
   EXPECT_TRUE(m.sum(1).eq(48).all().item<bool>());
   EXPECT_FALSE(m[0].equal(m[1]));  // random per row
   EXPECT_TRUE(random_patch_mask(3, 4, 0.1).sum(1).eq(1).all().item<bool>());  // at least one
+}
+
+}  // namespace
+}  // namespace chimera::models
+
+namespace chimera::models {
+namespace {
+
+// An agent's poses along a path with turns (yaw about +y, forward = -z), the odometry between them.
+torch::Tensor path_poses(int64_t steps, double step_m, double turn_deg) {
+  std::vector<torch::Tensor> poses;
+  double x = 0.3, z = -1.2, yaw = 0.4;
+  for (int64_t t = 0; t < steps; ++t) {
+    const auto q = yaw_to_quat(torch::tensor(yaw, torch::kFloat64));
+    poses.push_back(torch::cat({torch::tensor({x, 0.0, z}, torch::kFloat64), q}));
+    if (t % 3 == 2) {
+      yaw += turn_deg * M_PI / 180;
+    } else {
+      x -= std::sin(yaw) * step_m;
+      z -= std::cos(yaw) * step_m;
+    }
+  }
+  return torch::stack(poses).to(torch::kFloat32).unsqueeze(0);  // (1, T, 7)
+}
+
+TEST(PosesRelativeToNewest, EachFramesPoseInTheNewestFrameOfItsPrefix) {
+  const auto poses = path_poses(7, 0.25, 10);
+  const auto all = poses_relative_to_newest(poses);  // newest = frame 6
+  EXPECT_TRUE(torch::allclose(all[0][6], identity_pose({}, torch::kFloat32), 1e-5, 1e-6));
+  for (int64_t t = 0; t < 7; ++t)
+    EXPECT_TRUE(torch::allclose(all[0][t], pose_relative(poses[0][6], poses[0][t]), 1e-5, 1e-6)) << t;
+  // Hand-checked: the agent turned 10° left between frames 5 and 6 (same place), and frame 4 is
+  // one 0.25 m step behind frame 5: in frame 6, at (-0.25 sin 10°, 0, +0.25 cos 10°) (+z = behind).
+  EXPECT_TRUE(torch::allclose(all[0][5].narrow(0, 0, 3), torch::zeros({3}), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::allclose(all[0][5].narrow(0, 3, 4), yaw_to_quat(torch::tensor(-10 * M_PI / 180)).to(torch::kFloat32),
+                              1e-5, 1e-5));
+  EXPECT_NEAR(all[0][4][0].item<float>(), -0.25 * std::sin(10 * M_PI / 180), 1e-5);
+  EXPECT_NEAR(all[0][4][2].item<float>(), 0.25 * std::cos(10 * M_PI / 180), 1e-5);
+  // With lengths, each sample's own newest frame.
+  const auto two = poses_relative_to_newest(poses.expand({2, 7, 7}), torch::tensor({7, 3}));
+  EXPECT_TRUE(torch::allclose(two[1][2], identity_pose({}, torch::kFloat32), 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(two[1][0], pose_relative(poses[0][2], poses[0][0]), 1e-5, 1e-6));
+}
+
+TEST(TeacherModel, PoseEmbeddingReadsTheOdometryIntegratedAndOnlyRelativePoses) {
+  auto o = tiny_teacher_options();
+  o.transformer.pose_embedding = true;
+  o.transformer.timestep_age = true;
+  o.transformer.obs_dim = o.obs.out_dim() + kFramePoseChannels;
+  torch::manual_seed(3);
+  TeacherModel t(o);
+  const auto poses = path_poses(6, 0.1, 5);
+  const auto odometry = odometry_from_poses(poses.to(torch::kFloat64)).to(torch::kFloat32);
+  const auto images = torch::randn({1, 6, 3, 28, 28});
+  const auto obs = t->encode_frames(images, odometry);
+  ASSERT_EQ(obs.sizes(), (std::vector<int64_t>{1, 6, o.transformer.obs_dim}));
+  // The last 7 channels: each frame's pose in the first frame, integrated from u_t.
+  const auto integrated = obs.narrow(2, o.obs.out_dim(), kFramePoseChannels);
+  for (int64_t s = 0; s < 6; ++s)
+    EXPECT_TRUE(torch::allclose(integrated[0][s], pose_relative(poses[0][0], poses[0][s]), 1e-4, 1e-5)) << s;
+  // Only relative poses enter: the same frames with every pose moved by one rigid transform
+  // (another start) give the same B̃; a prefix padded to T equals the prefix alone.
+  const auto shift = torch::cat({torch::tensor({2.0f, 0.0f, -3.0f}), yaw_to_quat(torch::tensor(1.1f))});
+  auto moved = obs.clone();
+  moved.narrow(2, o.obs.out_dim(), kFramePoseChannels).copy_(pose_compose(shift.expand({1, 6, 7}), integrated));
+  torch::NoGradGuard no_grad;
+  const auto b = t->bottleneck(obs);
+  EXPECT_TRUE(torch::allclose(t->bottleneck(moved), b, 1e-4, 1e-5));
+  const auto padded = t->bottleneck(obs.expand({2, 6, obs.size(2)}), torch::tensor({6, 4}));
+  EXPECT_TRUE(torch::allclose(padded[0], b[0], 1e-5, 1e-6));
+  EXPECT_TRUE(torch::allclose(padded[1], t->bottleneck(obs.narrow(1, 0, 4))[0], 1e-5, 1e-6));
+  // ...and the poses matter: another path, the same images, another B̃.
+  auto other = obs.clone();
+  other.narrow(2, o.obs.out_dim(), kFramePoseChannels)
+      .copy_(integrate_odometry(identity_pose({1}, torch::kFloat32),
+                                odometry_from_poses(path_poses(6, 0.25, 10).to(torch::kFloat64)).to(torch::kFloat32)));
+  EXPECT_FALSE(torch::allclose(t->bottleneck(other), b, 1e-3, 1e-3));
 }
 
 }  // namespace

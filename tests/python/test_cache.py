@@ -287,3 +287,21 @@ def test_bench_cache_prints_json_records(work):
     cases = {(r["case"], r.get("targets")) for r in records}
     assert {("build", None), ("distill-step", "cache"), ("distill-step", "live"), ("distill-step", "none")} <= cases
     assert all(r.get("median_ms", 1) > 0 for r in records)
+
+
+def test_a_pose_embedding_teacher_caches_what_it_serves_live(work):
+    """model.teacher.pose_embedding=newest: each frame's pose relative to the prefix's newest frame
+    enters the teacher (integrated from the odometry per prefix). The cache encodes whole-episode
+    prefixes, the live teacher the batch's frames: the same targets either way (that the poses
+    change the bottleneck is tests/models/teacher_test.cpp's)."""
+    pose = "model.teacher.pose_embedding=newest"
+    chimera(work, "train-teacher", "--config", TINY, "train.steps=2", pose, "train.out=runs/teacher-pose")
+    chimera(work, "build-cache", "--config", TINY, "distill.teacher_checkpoint=runs/teacher-pose",
+            "cache.out=runs/cache-pose")
+    common = ["--config", TINY, "train.steps=2", "distill.teacher_checkpoint=runs/teacher-pose", *EQUIVALENCE]
+    chimera(work, "distill", *common, "distill.teacher=live", "distill.out=runs/dp-live")
+    chimera(work, "distill", *common, "distill.teacher=cache", "distill.cache=runs/cache-pose",
+            "distill.out=runs/dp-cache")
+    assert max_abs_diff(work, "runs/dp-live", "runs/dp-cache") <= 1e-5
+    config = (work / "runs" / "teacher-pose" / "config.yaml").read_text()
+    assert "pose_embedding: newest" in config

@@ -31,8 +31,9 @@ STEPS = 100000
 # Panels a CPU run cannot feed, and why.
 EXEMPT_ON_CPU = {
     "GPU memory": "the CUDA caching allocator's numbers; a CPU run has none (and exports none)",
-    "MFU per rank": "no training stage counts its FLOPs yet (StepStats::mfu unset): see test_mfu_panel_has_data",
 }
+# A CPU has no known peak FLOP/s: distill states one, so the MFU panel has data here too.
+PEAK_FLOPS = 1e11
 
 
 def chimera(cwd, *args, env=None):
@@ -100,7 +101,7 @@ def runs():
                 [CHIMERA, "distill", "--config", str(TINY), "distill.teacher=cache", "distill.cache=cache",
                  "distill.teacher_checkpoint=teacher", f"train.steps={STEPS}", "train.max_minutes=8",
                  "train.log_every=50", "checkpoint.every_steps=10", "checkpoint.keep=1", "distill.out=student",
-                 *monitoring(distill_sd)],
+                 f"monitoring.peak_flops={PEAK_FLOPS}", *monitoring(distill_sd)],
                 cwd=tmp, stdout=open(distill_log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
             scraped = f'count_over_time(chimera_steps_total{{job="{JOB}",stage="distill"}}[1m])'
             wait_until("distill scraped 6 times",
@@ -142,16 +143,22 @@ def test_every_panel_has_data_from_real_runs(runs):
 
 
 def test_cpu_exempt_panels_are_empty_not_zero(runs):
-    # The exemption hides no fake data: a CPU run exports no GPU memory and no MFU.
+    # The exemption hides no fake data: a CPU run exports no GPU memory.
     for title in EXEMPT_ON_CPU:
         assert title in runs["panels"], title
         for promql, result in runs["panels"][title]:
             assert result == [], (title, promql, result)
 
 
-@pytest.mark.xfail(strict=True, reason=EXEMPT_ON_CPU["MFU per rank"])
-def test_mfu_panel_has_data(runs):
-    assert all(result for _, result in runs["panels"]["MFU per rank"])
+def test_mfu_is_the_model_flops_rate_over_the_stated_peak(runs):
+    """distill's MFU: its steps' model FLOPs (models/train_flops.h) per second over monitoring.peak_flops.
+    A tiny model on a 2-core CPU does 1e8-1e10 FLOP/s: the ratio is small but never 0 and never above 1;
+    the eval and build-cache runs, which state no peak and train nothing, export none."""
+    mfu = values(runs, "MFU per rank")
+    assert mfu and all(0 < v < 1 for v in mfu.values()), mfu
+    assert {dict(k)["stage"] for k in mfu} == {"distill"}, mfu
+    rate = max(mfu.values()) * PEAK_FLOPS
+    assert 1e6 < rate < 1e11, rate
 
 
 def values(runs, title):

@@ -18,7 +18,8 @@ SOURCE = Path(os.environ.get("CHIMERA_SOURCE_DIR", Path(__file__).resolve().pare
 PROM_DIR = SOURCE / "monitoring" / "prometheus"
 DASHBOARD = SOURCE / "monitoring" / "grafana" / "chimera-training.json"
 
-# What TrainingMetrics exports (monitoring/training_metrics.cpp), plus Prometheus' own `up`.
+# What TrainingMetrics and ProcessMetrics export (monitoring/training_metrics.cpp, process_metrics.cpp),
+# plus Prometheus' own `up`.
 EXPORTED = {
     "chimera_steps_total", "chimera_samples_total", "chimera_frames_total", "chimera_bad_steps_total",
     "chimera_loss", "chimera_learning_rate", "chimera_grad_norm", "chimera_step_duration_seconds_bucket",
@@ -30,6 +31,8 @@ EXPORTED = {
     "chimera_checkpoint_failures_total", "chimera_last_progress_timestamp_seconds",
     "chimera_start_timestamp_seconds", "chimera_eval_accuracy", "chimera_pushgateway_failures_total",
     "chimera_run_step", "chimera_run_steps_planned", "chimera_run_finished_timestamp_seconds", "chimera_build_info",
+    "process_cpu_seconds_total", "process_resident_memory_bytes", "process_virtual_memory_bytes",
+    "process_start_time_seconds", "process_open_fds", "process_max_fds", "process_threads",
     "up",
 }
 

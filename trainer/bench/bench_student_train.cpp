@@ -18,6 +18,7 @@
 #include <torch/torch.h>
 
 #include "models/model_stats.h"
+#include "models/train_flops.h"
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
 #include "trainer/bench/step_profiler.h"
@@ -47,10 +48,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      const double per_seq = 3.0 * (static_cast<double>(total) * (models::observation_encoder_flops(o.obs) +
-                                                                  models::kinaema_update_flops(o.memory)) +
-                                    static_cast<double>(n) * models::pose_decoder_flops(o.decoder, o.memory.slots, q));
-      const double flops = per_seq * static_cast<double>(b);
+      const double flops = models::student_train_flops(o, total, n, q) * static_cast<double>(b);
       auto& record = add_record(report, "student-train", args, device)
                          .set("batch", b)
                          .set("T", t)

@@ -16,22 +16,13 @@
 #include <torch/torch.h>
 
 #include "models/model_stats.h"
+#include "models/train_flops.h"
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
 #include "trainer/bench/step_profiler.h"
 #include "trainer/model_factory.h"
 
 namespace chimera::bench {
-
-double teacher_train_flops_per_sequence(const models::TeacherModelOptions& o, int64_t frames, int64_t queries) {
-  const int64_t memory_tokens = o.transformer.bottleneck ? o.transformer.tokens : frames;
-  const double forward = static_cast<double>(frames) * models::observation_encoder_flops(o.obs) +
-                         models::history_transformer_flops(o.transformer, frames) +
-                         models::pose_decoder_flops(o.decoder, memory_tokens, queries) +
-                         static_cast<double>(queries) * models::vit_flops(o.decoder.goal_encoder) +
-                         models::mim_head_flops(o.mim, o.decoder.goal_encoder.num_patches(), memory_tokens, queries);
-  return 3.0 * forward;
-}
 
 namespace {
 
@@ -52,7 +43,7 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      const double flops = teacher_train_flops_per_sequence(o, t, q) * static_cast<double>(b);
+      const double flops = models::teacher_train_flops(o, t, q) * static_cast<double>(b);
       const int64_t tokens = t + (o.transformer.bottleneck ? o.transformer.tokens : 0);
       auto& record = add_record(report, "teacher-train", args, device)
                          .set("batch", b)

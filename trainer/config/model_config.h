@@ -208,6 +208,9 @@ struct TeacherConfig {
   double mlp_ratio = 4.0;
   bool causal = false;
   std::string timestep_index = "absolute";  // absolute | age (models/history_transformer.h)
+  // none (paper) | newest: each frame's pose relative to the newest frame, integrated from the
+  // odometry, embedded into its token (models/history_transformer.h; a labelled ablation).
+  std::string pose_embedding = "none";
 
   template <class V>
   void visit(V& v) {
@@ -220,6 +223,9 @@ struct TeacherConfig {
     v.field("causal", causal, "causal attention (ablation; the paper's teacher is non-causal)");
     v.field("timestep_index", timestep_index,
             "absolute (frame t of the episode) | age (steps before the newest frame) for the timestep embedding");
+    v.field("pose_embedding", pose_embedding,
+            "none (paper) | newest: each frame's pose relative to the newest frame, integrated from the odometry, "
+            "embedded into its token (ablation)");
   }
   void validate(const Validator& c) const {
     c.positive("tokens", tokens);
@@ -229,6 +235,7 @@ struct TeacherConfig {
     c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.teacher.dim", heads);
     c.positive("mlp_ratio", mlp_ratio);
     c.one_of("timestep_index", timestep_index, {"absolute", "age"});
+    c.one_of("pose_embedding", pose_embedding, {"none", "newest"});
   }
 };
 

@@ -23,6 +23,7 @@ struct MonitoringConfig {
   double push_every_s = 0;
   double push_timeout_s = 10;
   std::string job = "chimera";
+  double peak_flops = 0;  // FLOP/s that MFU is measured against; 0 = the GPU's known bf16 peak
 
   template <class V> void visit(V &v) {
     v.field("enabled", enabled, "serve /metrics");
@@ -39,10 +40,13 @@ struct MonitoringConfig {
     v.field("push_timeout_s", push_timeout_s,
             "how long the end of a run waits for the last push");
     v.field("job", job, "value of the job label");
+    v.field("peak_flops", peak_flops,
+            "peak FLOP/s for chimera_mfu_ratio (0 = the GPU's dense bf16 peak when known; none on CPU)");
   }
   void validate(const Validator &c) const {
     c.in_range<int64_t>("port", port, 1, 65535);
     c.require(!bind.empty(), "bind", "must not be empty");
+    c.require(peak_flops >= 0, "peak_flops", "must be >= 0 (0 = the GPU's known peak)", peak_flops);
     c.require(!job.empty(), "job", "must not be empty");
     c.non_negative("push_every_s", push_every_s);
     c.positive("push_timeout_s", push_timeout_s);
