@@ -74,7 +74,8 @@ def summarise(records, repro_records, commit):
         entry = timed_case(records, case, batch, length)
         if entry is not None:
             cases[name] = entry
-    cache = [r for r in records if r.get("case") == "cache" and "targets_per_s" in r]
+    # `chimera bench cache` writes its build rate as case "build" (and its distill steps as "distill-step")
+    cache = [r for r in records if r.get("case") == "build" and "targets_per_s" in r]
     if cache:
         best = max(cache, key=lambda r: r["targets_per_s"])
         cases["cache-build"] = {"targets_per_s": best["targets_per_s"], "source": best["source"]}

@@ -55,8 +55,9 @@ def test_selection_rules_on_hand_made_records(tmp_path):
         {"case": "student-step", "device": "H100", "batch": 1, "variant": "eager", "median_ms": 9.0},
         {"case": "student-step", "device": "H100", "batch": 1, "variant": "graph-overlap", "median_ms": 1.6},
         {"case": "student-step", "device": "H100", "batch": 32, "variant": "graph", "median_ms": 3.1},
-        {"case": "cache", "device": "H100", "targets_per_s": 900.0},
-        {"case": "cache", "device": "H100", "targets_per_s": 1100.0},
+        {"case": "build", "device": "H100", "targets_per_s": 900.0},
+        {"case": "build", "device": "H100", "targets_per_s": 1100.0},
+        {"case": "distill-step", "device": "H100", "batch": 32, "T": 200, "median_ms": 2900.0},
     ])
     repro = write(tmp_path, "repro.json", [
         {"case": "student-train", "device": "H100", "batch": 128, "T": 100, "graph_rollout": 1, "median_ms": 500.0,
@@ -78,8 +79,8 @@ def test_selection_rules_on_hand_made_records(tmp_path):
 
 
 def test_records_of_two_devices_or_of_no_case_are_refused(tmp_path):
-    a = write(tmp_path, "a.json", [{"case": "cache", "device": "H100", "targets_per_s": 1.0}])
-    b = write(tmp_path, "b.json", [{"case": "cache", "device": "H200", "targets_per_s": 2.0}])
+    a = write(tmp_path, "a.json", [{"case": "build", "device": "H100", "targets_per_s": 1.0}])
+    b = write(tmp_path, "b.json", [{"case": "build", "device": "H200", "targets_per_s": 2.0}])
     done, _ = summary(tmp_path, a, b)
     assert done.returncode != 0 and "several devices" in done.stderr and "H200" in done.stderr
     empty = write(tmp_path, "e.json", [{"case": "loader", "device": "H100", "median_ms": 1.0}])
