@@ -9,7 +9,8 @@
 # REPRO_ENCODER_STEPS=0: no pre-trained encoder for it while others have one).
 # STAGE is a repro.sh stage. Training stages (teacher, history) run for every variant at once, and
 # so does a chain "A,B" (each variant runs A then B in its own process: "encoder,teacher" lets one
-# variant pre-train its encoder while another already trains); every other stage (data, eval, eval-train-motion, teacher-check, pack DIR) runs variant after
+# variant pre-train its encoder while another already trains); every other stage (data, eval,
+# eval-train-motion, teacher-check, pack DIR) runs variant after
 # variant, so that variants sharing data never simulate the same file at once. pack DIR packs
 # each variant into DIR/NAME.tar.gz (its runs, logs and eval analyses; predictions.h5 and a
 # pre-trained encoder's checkpoints left out, its encoder.pt kept).
@@ -51,7 +52,8 @@ repro() {  # NAME STAGE...: repro.sh in the variant's root with its keys (REPRO_
   for word in ${keys[$name]}; do
     if [[ $word =~ ^REPRO_[A-Z_]+= ]]; then env+=("$word"); else config_keys+=("$word"); fi
   done
-  env "${env[@]}" REPRO_ROOT="$root/$name" REPRO_OVERRIDES="${config_keys[*]} ${REPRO_OVERRIDES:-}" scripts/repro.sh "$@"
+  env "${env[@]}" REPRO_ROOT="$root/$name" REPRO_OVERRIDES="${config_keys[*]} ${REPRO_OVERRIDES:-}" \
+    scripts/repro.sh "$@"
 }
 
 summarise() {  # every variant's prior_baseline.md of eval folder $1, one after another

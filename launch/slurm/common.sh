@@ -35,6 +35,8 @@
 #                          120 s plus the time a large checkpoint takes to write)
 #   CHIMERA_NO_REQUEUE=1   report exit 75 instead of requeueing
 #   CHIMERA_REQUEUE_CODE   the requeue exit code (default 75, Chimera's EX_TEMPFAIL)
+#   CHIMERA_ARRAY_FILE     for a job array: line i holds array task i's extra key=value words
+#                          (launch/slurm/pipeline.sh writes it for its λ and seed sweeps)
 #   CHIMERA_SIGNAL_DELAY_S  forward SIGUSR1 once the launcher has run this long (default 3)
 #   CHIMERA_SIGNAL_REPEAT_S  send SIGUSR1 to the step again every this many seconds (default 20)
 # NCCL_* / OMPI_* settings: see launch/mpirun.sh; srun passes the whole environment to tasks.
@@ -206,7 +208,24 @@ chimera_slurm_stage() {
       ;;
     *) echo "chimera sbatch: CHIMERA_LAUNCHER must be srun or mpirun, not '$launcher'" >&2; exit 2 ;;
   esac
-  cmd+=("$stage" "${overrides[@]}" "$@")
+  # A job array (sbatch --array, launch/slurm/pipeline.sh's λ and seed sweeps): task i adds the
+  # key=value words of line i (0-based) of CHIMERA_ARRAY_FILE after the job's own arguments.
+  local task_args=()
+  if [ -n "${CHIMERA_ARRAY_FILE:-}" ]; then
+    local line
+    if [ -z "${SLURM_ARRAY_TASK_ID:-}" ]; then
+      echo "chimera sbatch: CHIMERA_ARRAY_FILE is set but this job is not an array task (sbatch --array)" >&2
+      exit 2
+    fi
+    line=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" "$CHIMERA_ARRAY_FILE" 2>/dev/null || true)
+    if [ -z "$line" ]; then
+      echo "chimera sbatch: $CHIMERA_ARRAY_FILE has no line for array task ${SLURM_ARRAY_TASK_ID}" >&2
+      exit 2
+    fi
+    read -r -a task_args <<<"$line"
+    echo "chimera sbatch: array task ${SLURM_ARRAY_TASK_ID} of job ${SLURM_ARRAY_JOB_ID:-?}: ${task_args[*]}"
+  fi
+  cmd+=("$stage" "${overrides[@]}" "$@" "${task_args[@]}")
   echo "chimera sbatch: $(printf '%q ' "${cmd[@]}")"
 
   # The step runs in the background so that this shell can take SIGUSR1 while it waits

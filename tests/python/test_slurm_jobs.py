@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from conftest import CHIMERA_BIN, SOURCE_DIR
 
@@ -409,3 +410,68 @@ def test_plain_scancel_checkpoints_but_does_not_requeue(cluster, work):
             text = rank_log(work, job, r)
             assert "SIGTERM: stop requested" in text and "third time" not in text, text
         assert "stopped with a checkpoint" in rank_log(work, job, 0)
+
+
+def wait_array(cluster, array_id, tasks, timeout=240):
+    """Until every task of job array `array_id` is in a final state; their records by task index."""
+    final = {"COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY"}
+    deadline = time.time() + timeout
+    recs = {}
+    while time.time() < deadline:
+        out = cluster.run("scontrol", "show", "job", "-o", array_id).stdout
+        recs = {int(r["ArrayTaskId"]): r for r in (dict(re.findall(r"(\w+)=(\S*)", line))
+                                                   for line in out.splitlines() if line.strip())
+                if r.get("ArrayTaskId", "").isdigit()}
+        if len(recs) == tasks and all(r["JobState"] in final for r in recs.values()):
+            return recs
+        time.sleep(1)
+    raise AssertionError(f"array {array_id}: not all {tasks} tasks ended in {timeout} s: {recs}\n"
+                         f"{cluster.daemon_logs()}")
+
+
+def test_pipeline_dry_run_lays_out_a_lambda_and_seed_sweep(tmp_path):
+    """--lambdas x --seeds: one array task per (λ, seed), each its own folder; the Kinaema array per
+    seed with distill.weight=0 last (it wins over the user's keys); eval after both arrays."""
+    run = tmp_path / "run"
+    p = subprocess.run(["bash", str(SLURM_DIR / "pipeline.sh"), "--config", str(TINY), "--run-dir", str(run),
+                        "--lambdas", "0.01,0.1", "--seeds", "0,1", "--kinaema", "--eval", "--dry-run", "--",
+                        "distill.weight=0.5"], capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert p.returncode == 0, p.stderr
+    students = (run / "arrays" / "student.txt").read_text().splitlines()
+    assert students == [f"distill.weight={w} distill.out={run}/chimera-{w}-seed-{s} train.seed={s}"
+                        for s in (0, 1) for w in (0.01, 0.1)]
+    kinaema = (run / "arrays" / "kinaema.txt").read_text().splitlines()
+    assert kinaema == [f"distill.weight=0 distill.out={run}/kinaema-seed-{s} train.seed={s}" for s in (0, 1)]
+    assert "--array=0-3" in p.stderr and "--array=0-1" in p.stderr, p.stderr
+    eval_line = next(line for line in p.stderr.splitlines() if "eval.sbatch" in line)
+    for folder in ("teacher", "chimera-0.1-seed-1", "kinaema-seed-0"):
+        assert f"{run}/{folder}" in eval_line.replace("\\", ""), eval_line
+    assert p.stdout.strip() == "teacher=DRYRUN cache=DRYRUN student=DRYRUN kinaema=DRYRUN eval=DRYRUN"
+
+
+@pytest.mark.skipif(PAYLOAD != "chimera", reason="the sweep's folders and its eval are the real stages'")
+def test_pipeline_runs_a_lambda_array_kinaema_and_the_eval_after_them(cluster, work):
+    run = work / "sweep"
+    sbatch = " ".join([*TEST_SBATCH, f"--time={TIME_LIMIT}", f"--output={work}/logs/%x-%j.out"])
+    p = cluster.run(SLURM_DIR / "pipeline.sh", "--config", TINY, "--run-dir", run, "--sbatch", sbatch,
+                    "--eval-sbatch", "--ntasks=1 --ntasks-per-node=1", "--lambdas", "0.01,0.1", "--kinaema",
+                    # the tiny data set has a train split only
+                    "--eval", "--", "train.steps=3", "eval.episodes=2", "eval.split=train",
+                    env=job_env(cluster, CHIMERA_BIN), cwd=work)
+    ids = dict(kv.split("=") for kv in p.stdout.split())
+    dependency = cluster.job(ids["eval"])["Dependency"]
+    assert f"afterok:{ids['student']}" in dependency and f"afterok:{ids['kinaema']}" in dependency, dependency
+    for stage in ("teacher", "cache"):
+        rec = cluster.wait(ids[stage], timeout=150)
+        assert rec["JobState"] == "COMPLETED", f"{stage}: {rec}\n{batch_log(work, ids[stage])}"
+    students = wait_array(cluster, ids["student"], 2)
+    assert all(r["JobState"] == "COMPLETED" for r in students.values()), students
+    assert cluster.wait(ids["kinaema"], timeout=150)["JobState"] == "COMPLETED"
+    rec = cluster.wait(ids["eval"], timeout=150)
+    assert rec["JobState"] == "COMPLETED", f"eval: {rec}\n{batch_log(work, ids['eval'])}"
+    # Each task trained its own λ in its own folder; Kinaema at λ = 0.
+    for folder, weight in (("chimera-0.01", 0.01), ("chimera-0.1", 0.1), ("kinaema", 0.0)):
+        assert checkpoint_step(run / folder) == 3, folder
+        assert yaml.safe_load((run / folder / "config.yaml").read_text())["distill"]["weight"] == weight, folder
+    results = json.loads((run / "eval" / "results.json").read_text())
+    assert len(results["models"]) == 4, [m["name"] for m in results["models"]]  # teacher, 2 students, Kinaema
