@@ -34,9 +34,8 @@ FIGURES = [
 ]
 LINE_SIZE = (1000, 600)
 
-
-def matrix_size(n_models):
-    return (420 * n_models + 180, 520)
+sys.path.insert(0, str(PLOT_SCRIPT.parent))
+import plot_report  # noqa: E402
 
 
 def png_size(path):
@@ -103,11 +102,11 @@ def run_plot(tmp_path, res):
     return out
 
 
-def check_figures(out, n_models):
+def check_figures(out, n_models, difference=False):
     for name in FIGURES:
         f = out / name
         assert f.is_file() and f.stat().st_size > 1000, f"{f} missing or tiny"
-        expected = matrix_size(n_models) if name.startswith("fig3") else LINE_SIZE
+        expected = plot_report.matrix_size(n_models, difference) if name.startswith("fig3") else LINE_SIZE
         assert png_size(f) == expected, name
 
 
@@ -118,7 +117,7 @@ def test_plot_report_renders_five_figures(tmp_path):
                                 normalized_update_norm=[0.05 + 0.001 * k for k in range(8)],
                                 token_change_edges=[], token_change_counts=[], token_change_episodes=0)
     res = results([teacher, model("Kinaema", "kinaema", 0.7), model("Chimera", "chimera", 0.9)])
-    check_figures(run_plot(tmp_path, res), 3)
+    check_figures(run_plot(tmp_path, res), 3, difference=True)  # Chimera − Kinaema: a fourth panel
 
 
 def test_plot_report_without_optional_analyses(tmp_path):
@@ -191,3 +190,35 @@ def test_predictions_h5_round_trips_through_h5py(tmp_path):
     # The typical analysis: per-model mean error by model name.
     names = f_names = np.array(MODEL_NAMES)[data["model"]]
     assert (f_names == "Kinaema baseline").sum() == 17 and names[0] == "Chimera"
+
+
+def test_wilson_intervals_by_hand():
+    lo, hi = plot_report.wilson_interval(5, 10)
+    assert abs(lo - 23.66) < 0.01 and abs(hi - 76.34) < 0.01
+    lo, hi = plot_report.wilson_interval(0, 4)  # no hit in 4 queries: still up to 49 %
+    assert abs(lo) < 1e-9 and abs(hi - 48.99) < 0.01
+    assert plot_report.wilson_interval(0, 0) is None
+    wide, narrow = plot_report.wilson_interval(20, 40), plot_report.wilson_interval(500, 1000)
+    assert wide[1] - wide[0] > 4 * (narrow[1] - narrow[0])  # few queries, a wide interval
+
+
+def test_difference_panel_is_chimera_minus_kinaema_cell_by_cell():
+    chimera, kinaema = model("Chimera", "chimera", 0.9), model("Kinaema", "kinaema", 0.7)
+    teacher = model("LBHT", "teacher", 1.0)
+    assert plot_report.difference_pair([teacher, kinaema, chimera]) == (chimera, kinaema)
+    grid = plot_report.difference_grid(chimera, kinaema, 2)
+    # cells hold 2m/90° hits int(skill * 40) of 50: 36/50 - 28/50 = 16 points; no queries: None
+    assert grid[3] == [16.0, 16.0, 16.0, 16.0] and grid[0] == [16.0, None, None, None]
+    other_grid = model("Kinaema", "kinaema", 0.7)
+    other_grid["matrix"]["memory_steps"] = [100, 200, 300, 400]
+    assert plot_report.difference_pair([chimera, other_grid]) is None  # different grids: no panel
+    assert plot_report.difference_pair([teacher, chimera]) is None
+
+
+def test_token_histogram_axis_ends_at_the_last_filled_bin():
+    a, b = model("A", "chimera", 0.9), model("B", "kinaema", 0.7)
+    a["stability"]["token_change_counts"] = [0] * 40
+    a["stability"]["token_change_counts"][3] = 5
+    b["stability"]["token_change_counts"] = [0] * 40
+    b["stability"]["token_change_counts"][7] = 2
+    assert plot_report.token_hist_xmax([a, b]) == b["stability"]["token_change_edges"][8]

@@ -6,12 +6,14 @@
 Writes into OUTDIR (file names = figure_specs() in report_markdown.cpp):
   fig1_accuracy_vs_query_age.png       acc 2m/90° vs query step, memory at the last step (Fig. 7 left)
   fig2_accuracy_vs_encoded_length.png  acc 2m/90° vs encoded length t (Fig. 7 right)
-  fig3_accuracy_matrix.png             (memory step, query step) accuracy, one panel per model (Fig. 5)
+  fig3_accuracy_matrix.png             (memory step, query step) accuracy, one panel per model, and
+                                       Chimera − Kinaema when both are there (Fig. 5)
   fig4_memory_stability.png            N_t over time (Fig. 8 left)
   fig5_token_change_histogram.png      per-token accumulated change / total change (Fig. 8 right)
 
 Pixel sizes are fixed (never bbox_inches="tight") so callers can check them:
-figures 1, 2, 4, 5 are LINE_SIZE; figure 3 is matrix_size(number of models).
+figures 1, 2, 4, 5 are LINE_SIZE; figure 3 is matrix_size(models with a matrix, difference panel?).
+Curves carry Wilson 95 % intervals per point (a bin of few queries shows a wide one).
 A model without data for a figure is left out of it; a figure with no data at
 all still exists and says "not computed". Exit code 3 = matplotlib missing.
 """
@@ -43,9 +45,57 @@ KIND_STYLE = {
 EXTRA_COLORS = ["tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
 
 
-def matrix_size(n_models):
-    """Pixel size of figure 3: one 420-px panel per model plus a colour bar column."""
-    return (420 * max(n_models, 1) + 180, 520)
+def matrix_size(n_models, difference=False):
+    """Pixel size of figure 3: one 420-px panel per model (and the difference panel) plus a colour
+    bar column (and the difference's own colour bar)."""
+    panels = max(n_models, 1) + (1 if difference else 0)
+    return (420 * panels + 180 + (90 if difference else 0), 520)
+
+
+def wilson_interval(within, total, z=1.96):
+    """95 % Wilson score interval of within/total, in %; None without queries."""
+    if total <= 0:
+        return None
+    p, n = within / total, float(total)
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return 100.0 * (centre - half), 100.0 * (centre + half)
+
+
+def difference_pair(models):
+    """(Chimera, Kinaema) models whose matrices share one grid, for figure 3's difference panel; or
+    None. The first model of each kind, as the paper's figure compares the two."""
+    chimera = next((m for m in models if m["kind"] == "chimera" and m["matrix"]["cells"]), None)
+    kinaema = next((m for m in models if m["kind"] == "kinaema" and m["matrix"]["cells"]), None)
+    if chimera is None or kinaema is None:
+        return None
+    a, b = chimera["matrix"], kinaema["matrix"]
+    if a["memory_steps"] != b["memory_steps"] or a["query_step_edges"] != b["query_step_edges"]:
+        return None
+    return chimera, kinaema
+
+
+def difference_grid(chimera, kinaema, idx):
+    """Chimera − Kinaema accuracy (points) per cell, None where either has no query."""
+    rows = []
+    for ra, rb in zip(chimera["matrix"]["cells"], kinaema["matrix"]["cells"]):
+        row = []
+        for ca, cb in zip(ra, rb):
+            pa, pb = percent(ca, idx), percent(cb, idx)
+            row.append(None if pa is None or pb is None else pa - pb)
+        rows.append(row)
+    return rows
+
+
+def token_hist_xmax(models):
+    """Figure 5's x range: the upper edge of the last bin any model fills."""
+    top = 0.0
+    for m in models:
+        s = m["stability"]
+        filled = [k for k, c in enumerate(s["token_change_counts"]) if c > 0]
+        if filled:
+            top = max(top, s["token_change_edges"][filled[-1] + 1])
+    return top or None
 
 
 def styles(models):
@@ -64,6 +114,19 @@ def percent(acc, index):
     """Accuracy in % from the counts (None when no query was counted)."""
     total = acc["total"]
     return 100.0 * acc["within"][index] / total if total > 0 else None
+
+
+def plot_with_intervals(ax, accs, xs, idx, style, label_text):
+    """Accuracy points (those with queries) with their Wilson 95 % intervals as error bars."""
+    pts = [(x, percent(a, idx), wilson_interval(a["within"][idx], a["total"])) for x, a in zip(xs, accs)
+           if percent(a, idx) is not None]
+    if not pts:
+        return False
+    x = [p[0] for p in pts]
+    y = [p[1] for p in pts]
+    err = [[p[1] - p[2][0] for p in pts], [p[2][1] - p[1] for p in pts]]
+    ax.errorbar(x, y, yerr=err, capsize=3, elinewidth=1, label=label_text, **style)
+    return True
 
 
 def new_figure(plt, size):
@@ -86,10 +149,8 @@ def fig_query_age(plt, results, idx, out):
     for m, st in zip(results["models"], styles(results["models"])):
         qa = m["query_age"]
         edges, bins = qa["query_step_edges"], qa["bins"]
-        pts = [(edges[i + 1], percent(b, idx)) for i, b in enumerate(bins) if percent(b, idx) is not None]
-        if not pts:
+        if not plot_with_intervals(ax, bins, edges[1:], idx, st, f"{label(m)} ($M_{{{qa['memory_step']}}}$)"):
             continue
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=f"{label(m)} ($M_{{{qa['memory_step']}}}$)", **st)
         memory_steps.add(qa["memory_step"])
         plotted += 1
     title = "Accuracy (2m/90°) vs query age, memory at the last step"
@@ -118,10 +179,8 @@ def fig_encoded_length(plt, results, idx, out):
     plotted = 0
     for m, st in zip(results["models"], styles(results["models"])):
         el = m["encoded_length"]
-        pts = [(t, percent(a, idx)) for t, a in zip(el["steps"], el["accuracy"]) if percent(a, idx) is not None]
-        if not pts:
+        if not plot_with_intervals(ax, el["accuracy"], el["steps"], idx, st, label(m)):
             continue
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label(m), **st)
         plotted += 1
     ax.set_title(r"Accuracy (2m/90°) vs encoded sequence length $t$ (memory $M_t$, queries $\leq t$)")
     ax.set_xlabel("encoded sequence length $t$ (steps)")
@@ -138,7 +197,8 @@ def fig_encoded_length(plt, results, idx, out):
 
 def fig_matrix(plt, np, results, idx, out):
     models = [m for m in results["models"] if m["matrix"]["cells"]]
-    w, h = matrix_size(len(models))
+    pair = difference_pair(models)
+    w, h = matrix_size(len(models), difference=pair is not None)
     fig = new_figure(plt, (w, h))
     if not models:
         no_data(fig.add_subplot(1, 1, 1), "accuracy matrix")
@@ -176,6 +236,30 @@ def fig_matrix(plt, np, results, idx, out):
         ax.set_xlabel("query step $t'$ (bin upper edge)")
         if k == 0:
             ax.set_ylabel("memory step $t$")
+    if pair is not None:
+        # The paper's Fig. 5 third panel: where in (t, t') the distilled student gains over Kinaema.
+        diff = np.array([[np.nan if v is None else v for v in row] for row in difference_grid(*pair, idx)], dtype=float)
+        reach = max(10.0, float(np.nanmax(np.abs(diff))) if np.isfinite(diff).any() else 10.0)
+        ax = fig.add_axes([left0 + len(models) * 420 / w, bottom, panel_w, top - bottom])
+        diverging = plt.get_cmap("RdBu").copy()
+        diverging.set_bad("white")
+        diff_image = ax.imshow(np.ma.masked_invalid(diff), origin="lower", aspect="auto", cmap=diverging, vmin=-reach,
+                               vmax=reach, interpolation="nearest")
+        edges, steps = pair[0]["matrix"]["query_step_edges"], pair[0]["matrix"]["memory_steps"]
+        ax.set_xticks(range(diff.shape[1]))
+        ax.set_xticklabels([str(e) for e in edges[1:]], rotation=45, fontsize=8)
+        ax.set_yticks(range(diff.shape[0]))
+        ax.set_yticklabels([str(t) for t in steps], fontsize=8)
+        if diff.size <= 100:
+            for i in range(diff.shape[0]):
+                for j in range(diff.shape[1]):
+                    if not np.isnan(diff[i, j]):
+                        ax.text(j, i, f"{diff[i, j]:+.0f}", ha="center", va="center", fontsize=7,
+                                color="white" if abs(diff[i, j]) > 0.6 * reach else "black")
+        ax.set_title(f"{label(pair[0])} − {label(pair[1])}", fontsize=11)
+        ax.set_xlabel("query step $t'$ (bin upper edge)")
+        dcax = fig.add_axes([(w - 180) / w, bottom, 18 / w, top - bottom])
+        fig.colorbar(diff_image, cax=dcax, label="difference (points)")
     cax = fig.add_axes([(w - 90) / w, bottom, 18 / w, top - bottom])
     fig.colorbar(image, cax=cax, label="accuracy 2m/90° (%)")
     fig.suptitle("Accuracy (2m/90°) by memory step and query step", fontsize=13)
@@ -244,6 +328,9 @@ def fig_token_hist(plt, results, out):
     ax.set_ylabel("fraction of tokens")
     ax.grid(alpha=0.3)
     if models:
+        xmax = token_hist_xmax([m for m, _ in models])
+        if xmax:
+            ax.set_xlim(0, xmax * 1.05)  # the data's range, not the histogram's (mostly empty) one
         ax.legend(loc="best")
     else:
         no_data(ax, "token change")

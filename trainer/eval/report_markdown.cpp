@@ -58,7 +58,9 @@ const std::array<FigureSpec, 5>& figure_specs() {
        "with frames `≤ t` (paper Fig. 7 right)."},
       {"fig3_accuracy_matrix.png",
        "Accuracy (2m/90°) for memory step `t` (rows) and query step bin `t'` (columns): cell `(t, t')` holds "
-       "the queries of the bin ending at `t'` answered from `M_t`; blank cells have no queries (paper Fig. 5)."},
+       "the queries of the bin ending at `t'` answered from `M_t`; blank cells have no queries. With a Chimera "
+       "and a Kinaema model on one grid, a last panel holds Chimera − Kinaema in points (blue: Chimera ahead; "
+       "paper Fig. 5)."},
       {"fig4_memory_stability.png",
        "Memory stability: normalized memory update norm `N_t = ‖M_t − M_{t−1}‖₁ / η`, `η = mean_t ‖M_t‖₁` per "
        "episode, averaged over the episodes of the longest sequence length (paper Fig. 8 left). The recurrent "
