@@ -85,8 +85,26 @@ class Cluster:
         out = self.run("scontrol", "show", "job", "-o", job_id).stdout
         return dict(re.findall(r"(\w+)=(\S*)", out))
 
+    @staticmethod
+    def progress(rec):
+        """What moves while a job makes progress: its state and restarts, and the bytes its batch log
+        and its ranks' logs (logs/<name>-<id>/) have written."""
+        out = Path(rec.get("StdOut", "")) if rec.get("StdOut") else None
+        written = 0
+        if out is not None:
+            if out.is_file():
+                written += out.stat().st_size
+            ranks = out.parent / f"{rec.get('JobName', '')}-{rec.get('JobId', '')}"
+            if ranks.is_dir():
+                written += sum(f.stat().st_size for f in ranks.iterdir() if f.is_file())
+        return rec.get("JobState"), rec.get("Restarts"), written
+
     def wait(self, job_id, states=("COMPLETED",), timeout=60, release_requeued=True):
         """Polls until the job reaches one of `states` (or a final state), returns its record.
+
+        `timeout` is how long the job may go without progress (Cluster.progress: a state change,
+        a restart, a line in its logs), not a fixed clock: a loaded machine runs the same job
+        slower, and a stuck job still fails after `timeout`. At most 6 x timeout in all.
 
         A requeued job waits ~2 minutes for its BeginTime (SLURM's cool-down after
         `scontrol requeue`); the test releases it early with `scontrol update StartTime=now+5`,
@@ -95,12 +113,14 @@ class Cluster:
         revoked", seen with a release 0.5 s after the requeue). The job script is not involved."""
         final = {"COMPLETED", "FAILED", "CANCELLED", "TIMEOUT", "NODE_FAIL", "OUT_OF_MEMORY",
                  "BOOT_FAIL", "DEADLINE", "PREEMPTED"}
-        deadline = time.time() + timeout
-        rec = {}
+        deadline, cap = time.time() + timeout, time.time() + 6 * timeout
+        rec, seen = {}, None
         released = False
-        while time.time() < deadline:
+        while time.time() < min(deadline, cap):
             rec = self.job(job_id)
             state = rec.get("JobState")
+            if self.progress(rec) != seen:
+                seen, deadline = self.progress(rec), time.time() + timeout
             if state in states or state in final:
                 return rec
             if release_requeued and not released and state == "PENDING" \
@@ -108,8 +128,8 @@ class Cluster:
                 self.run("scontrol", "update", f"JobId={job_id}", "StartTime=now+5", check=False)
                 released = True
             time.sleep(0.5)
-        raise AssertionError(f"job {job_id} still {rec.get('JobState')} after {timeout} s: {rec}\n"
-                             f"{self.daemon_logs()}")
+        raise AssertionError(f"job {job_id} still {rec.get('JobState')}, no progress for {timeout} s (or over "
+                             f"{6 * timeout} s in all): {rec}\n{self.daemon_logs()}")
 
 
 @pytest.fixture(scope="module")
