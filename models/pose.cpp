@@ -153,13 +153,17 @@ torch::Tensor integrate_odometry(const torch::Tensor& start, const torch::Tensor
   TORCH_CHECK(odometry.dim() >= 2 && odometry.size(-1) == 7, "integrate_odometry: expected (..., T, 7), got ",
               odometry.sizes());
   check_last(start, 7, "integrate_odometry");
-  std::vector<torch::Tensor> out;
-  auto current = start;
-  for (int64_t t = 0; t < odometry.size(-2); ++t) {
-    current = pose_compose(current, odometry.select(-2, t));
-    out.push_back(current);
+  // Inclusive prefix products u_0 ∘ ... ∘ u_t by a Hillis-Steele scan (composition is
+  // associative): ceil(log2 T) batched compositions instead of T sequential ones, which on a GPU
+  // cost one launch sequence per step (T = 800: 10 instead of 800).
+  const int64_t frames = odometry.size(-2);
+  auto prefix = odometry;
+  for (int64_t d = 1; d < frames; d *= 2) {
+    prefix = torch::cat({prefix.narrow(-2, 0, d),
+                         pose_compose(prefix.narrow(-2, 0, frames - d), prefix.narrow(-2, d, frames - d))},
+                        -2);
   }
-  return torch::stack(out, -2);
+  return pose_compose(start.unsqueeze(-2).expand_as(prefix), prefix);
 }
 
 RelativePose relative_pose(const torch::Tensor& agent, const torch::Tensor& query) {

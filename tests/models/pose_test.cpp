@@ -88,6 +88,15 @@ TEST(Pose, OdometryIntegratesBackToPoses) {
   auto u = odometry_from_poses(poses);
   expect_close(u.select(1, 0), identity_pose({2}), 1e-12);
   expect_close(integrate_odometry(poses.select(1, 0), u), poses, 1e-9);
+  // Any rotations (not only yaw) and a length that is no power of two: the scan equals composing
+  // the steps one after another.
+  auto q = quat_normalize(torch::randn({3, 37, 4}, kF64));
+  auto steps = torch::cat({torch::randn({3, 37, 3}, kF64) * 0.2, q}, -1);
+  auto start = torch::cat({torch::randn({3, 3}, kF64), quat_normalize(torch::randn({3, 4}, kF64))}, -1);
+  std::vector<torch::Tensor> sequential;
+  auto current = start;
+  for (int64_t t = 0; t < 37; ++t) sequential.push_back(current = pose_compose(current, steps.select(1, t)));
+  expect_close(integrate_odometry(start, steps), torch::stack(sequential, 1), 1e-9);
   // Hand case: a pure forward step of 0.1 m in the previous frame.
   auto p = torch::stack({pose(0, 0, 0, 90), pose(-0.1, 0, 0, 90)});
   expect_close(odometry_from_poses(p)[1], pose(0, 0, -0.1, 0), 1e-12);
