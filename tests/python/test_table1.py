@@ -101,3 +101,27 @@ def test_a_folder_without_predictions_is_refused_naming_it(evals, tmp_path):
                             capture_output=True, text=True)
     assert result.returncode != 0
     assert f"{tmp_path}/predictions.h5 does not exist" in result.stderr
+
+
+def test_teacher_json_holds_the_teachers_numbers_beside_the_prior(evals):
+    """scripts/teacher_json.py (issue 28's docs/results/teacher.json): the teacher's accuracies,
+    prior and queries per protocol and T are the user's own numpy numbers; one checkpoint sha256."""
+    r = subprocess.run([sys.executable, SCRIPTS / "teacher_json.py", "--protocol", "test-shift=runs/eval",
+                        "--protocol", "train-motion=runs/eval-train-motion", "--model", "LBHT", "--note", "tiny",
+                        "--out", "teacher.json"], cwd=evals, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((evals / "teacher.json").read_text())
+    assert set(summary["protocols"]) == {"test-shift", "train-motion"} and summary["note"] == "tiny"
+    results = json.loads((evals / "runs" / "eval" / "results.json").read_text())
+    (teacher,) = [m for m in results["models"] if m["kind"] == "teacher"]
+    assert summary["checkpoint_sha256"] == teacher["checkpoint"]["sha256"]
+    index = results["models"].index(teacher)
+    for protocol, folder in (("test-shift", "eval"), ("train-motion", "eval-train-motion")):
+        for seq_len in (24, 48):
+            acc, queries, prior = own_numbers(evals / "runs" / folder / "predictions.h5", index, seq_len)
+            cell = summary["protocols"][protocol][str(seq_len)]
+            assert cell["queries"] == queries
+            assert np.allclose(cell["model"], acc) and np.allclose(cell["prior"], prior), (protocol, seq_len)
+    bad = subprocess.run([sys.executable, SCRIPTS / "teacher_json.py", "--protocol", "test-shift=runs/eval",
+                          "--model", "Nobody"], cwd=evals, capture_output=True, text=True)
+    assert bad.returncode != 0 and "names no model" in bad.stderr
