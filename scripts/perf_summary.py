@@ -11,6 +11,8 @@ import argparse
 import json
 import sys
 
+from script_io import write_or_print
+
 # case name -> (bench case, batch, T or None)
 CASES = {
     "student-train": ("student-train", 32, None),
@@ -98,12 +100,7 @@ def main():
     parser.add_argument("--out", help="write here (default: stdout)")
     args = parser.parse_args()
     summary = summarise(read_records(args.bench), read_records(args.repro), args.commit)
-    text = json.dumps(summary, indent=2) + "\n"
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text)
-    else:
-        sys.stdout.write(text)
+    write_or_print(json.dumps(summary, indent=2) + "\n", args.out)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from compare_models import compare
 from prior_baseline import baseline_rows
+from script_io import named_paths, write_or_print
 
 # The paper's Table 1 (RPE-test, its test-shift protocol): T = 200 then T = 800, % at 1m/10°, 1m/90°, 2m/90°.
 PAPER = {
@@ -139,18 +140,8 @@ def main():
     parser.add_argument("--samples", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    protocols = []
-    for item in args.protocol:
-        name, sep, path = item.partition("=")
-        if not sep or not name or not path:
-            parser.error(f"--protocol {item}: expected NAME=EVAL_DIR")
-        protocols.append((name, path))
-    table = build(protocols, args.samples, args.seed)
-    text = json.dumps(table, indent=1)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    else:
-        print(text)
+    table = build(named_paths(args.protocol, "table1"), args.samples, args.seed)
+    write_or_print(json.dumps(table, indent=1) + "\n", args.json)
     if args.markdown:
         Path(args.markdown).write_text(markdown(table))
 

@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 
+from script_io import named_paths, write_or_print
 from table1 import build
 
 
@@ -41,21 +42,10 @@ def main():
     parser.add_argument("--note", help="free text kept in the file (e.g. which run this is)")
     parser.add_argument("--out", help="write here (default: stdout)")
     args = parser.parse_args()
-    protocols = []
-    for spec in args.protocol:
-        name, sep, path = spec.partition("=")
-        if not sep or not name or not path:
-            sys.exit(f"teacher_json: --protocol {spec!r}: expected NAME=EVAL_DIR")
-        protocols.append((name, path))
-    summary = teacher_summary(protocols, args.model)
+    summary = teacher_summary(named_paths(args.protocol, "teacher_json"), args.model)
     if args.note:
         summary["note"] = args.note
-    text = json.dumps(summary, indent=2) + "\n"
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(text)
-    else:
-        sys.stdout.write(text)
+    write_or_print(json.dumps(summary, indent=2) + "\n", args.out)
 
 
 if __name__ == "__main__":
