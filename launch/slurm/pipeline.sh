@@ -138,25 +138,28 @@ for seed in "${seed_list[@]}"; do
     student_lines+=("distill.weight=$lambda distill.out=$run_dir/chimera-$lambda$suffix $seed_key")
   done
   kinaema_dirs+=("$run_dir/kinaema$suffix")
-  kinaema_lines+=("distill.weight=0 distill.out=$run_dir/kinaema$suffix $seed_key")  # last: it wins
+  kinaema_lines+=("distill.out=$run_dir/kinaema$suffix $seed_key")
 done
 mkdir -p "$run_dir/arrays"
-submit_students() {  # NAME DEPENDENCY SBATCH_ARGS LINES...: one job, or an array over the lines
-  local name=$1 dep=$2 args=$3
+# submit_students NAME DEPENDENCY SBATCH_ARGS LINES...: one job, or an array over the lines. Order
+# of the words: student_keys, the line (one job), the user's keys after -- (they win), forced_keys
+# (Kinaema's λ = 0 wins over a λ meant for the students); an array task's line comes after all.
+submit_students() {
+  local name=$1 dep=$2 args=$3 words=()
   shift 3
   ARRAY_FILE=""
   if [ $# -gt 1 ]; then
     ARRAY_FILE=$run_dir/arrays/$name.txt
     printf '%s\n' "$@" >"$ARRAY_FILE"
-    submit "$dep" "$args" distill.sbatch --config "$student_config" "${student_keys[@]}" "${extra[@]}"
   else
-    local words
     read -r -a words <<<"$1"
-    submit "$dep" "$args" distill.sbatch --config "$student_config" "${student_keys[@]}" "${extra[@]}" "${words[@]}"
   fi
+  submit "$dep" "$args" distill.sbatch --config "$student_config" "${student_keys[@]}" "${words[@]}" \
+    "${extra[@]}" "${forced_keys[@]}"
   ARRAY_FILE=""
 }
 student_keys=("distill.teacher_checkpoint=$teacher_ckpt" "distill.cache=$cache_out")
+forced_keys=()
 student=$(submit_students student "$(chain "$cache")" "$student_sbatch" "${student_lines[@]}")
 echo "pipeline: distill job ${student} (after ${cache}) -> ${student_dirs[*]}" >&2
 summary="teacher=${teacher} cache=${cache} student=${student}"
@@ -164,6 +167,7 @@ after_students=$(chain "$student")
 kinaema_job=""
 if [ "$kinaema" = 1 ]; then
   student_keys=()  # no teacher, no cache
+  forced_keys=(distill.weight=0)
   kinaema_job=$(submit_students kinaema "" "$kinaema_sbatch" "${kinaema_lines[@]}")
   echo "pipeline: Kinaema job ${kinaema_job} -> ${kinaema_dirs[*]}" >&2
   summary+=" kinaema=${kinaema_job}"

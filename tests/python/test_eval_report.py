@@ -120,6 +120,15 @@ def test_plot_report_renders_five_figures(tmp_path):
     check_figures(run_plot(tmp_path, res), 3, difference=True)  # Chimera − Kinaema: a fourth panel
 
 
+def test_plot_report_draws_points_at_zero_and_hundred_percent(tmp_path):
+    """A bin where every query (or none) is answered: its interval touches the axis end, no error."""
+    m = model("Chimera", "chimera", 0.9)
+    m["query_age"]["bins"][0] = acc((7, 7, 7), 7)
+    m["query_age"]["bins"][1] = acc((0, 0, 0), 5)
+    m["encoded_length"]["accuracy"][0] = acc((3, 3, 3), 3)
+    check_figures(run_plot(tmp_path, results([m])), 1)
+
+
 def test_plot_report_without_optional_analyses(tmp_path):
     # The teacher without N_t / token change, and a model with nothing but the table.
     bare = model("Bare", "chimera", 0.5, with_stability=False)
@@ -198,6 +207,8 @@ def test_wilson_intervals_by_hand():
     lo, hi = plot_report.wilson_interval(0, 4)  # no hit in 4 queries: still up to 49 %
     assert abs(lo) < 1e-9 and abs(hi - 48.99) < 0.01
     assert plot_report.wilson_interval(0, 0) is None
+    lo, hi = plot_report.wilson_interval(7, 7)  # all hits: the interval ends at 100 % (up to rounding)
+    assert abs(hi - 100.0) < 1e-9 and lo < 100.0
     wide, narrow = plot_report.wilson_interval(20, 40), plot_report.wilson_interval(500, 1000)
     assert wide[1] - wide[0] > 4 * (narrow[1] - narrow[0])  # few queries, a wide interval
 

@@ -451,7 +451,7 @@ def wait_array(cluster, array_id, tasks, timeout=240):
 
 def test_pipeline_dry_run_lays_out_a_lambda_and_seed_sweep(tmp_path):
     """--lambdas x --seeds: one array task per (λ, seed), each its own folder; the Kinaema array per
-    seed with distill.weight=0 last (it wins over the user's keys); eval after both arrays."""
+    seed with distill.weight=0 after the user's keys (it wins over their λ); eval after both arrays."""
     run = tmp_path / "run"
     p = subprocess.run(["bash", str(SLURM_DIR / "pipeline.sh"), "--config", str(TINY), "--run-dir", str(run),
                         "--lambdas", "0.01,0.1", "--seeds", "0,1", "--kinaema", "--eval", "--dry-run", "--",
@@ -461,8 +461,11 @@ def test_pipeline_dry_run_lays_out_a_lambda_and_seed_sweep(tmp_path):
     assert students == [f"distill.weight={w} distill.out={run}/chimera-{w}-seed-{s} train.seed={s}"
                         for s in (0, 1) for w in (0.01, 0.1)]
     kinaema = (run / "arrays" / "kinaema.txt").read_text().splitlines()
-    assert kinaema == [f"distill.weight=0 distill.out={run}/kinaema-seed-{s} train.seed={s}" for s in (0, 1)]
+    assert kinaema == [f"distill.out={run}/kinaema-seed-{s} train.seed={s}" for s in (0, 1)]
     assert "--array=0-3" in p.stderr and "--array=0-1" in p.stderr, p.stderr
+    kinaema_line = next(line for line in p.stderr.splitlines() if "kinaema.txt" in line)
+    assert kinaema_line.rstrip().endswith("distill.weight=0.5 distill.weight=0"), kinaema_line
+    assert "distill.cache" not in kinaema_line and "teacher_checkpoint" not in kinaema_line
     eval_line = next(line for line in p.stderr.splitlines() if "eval.sbatch" in line)
     for folder in ("teacher", "chimera-0.1-seed-1", "kinaema-seed-0"):
         assert f"{run}/{folder}" in eval_line.replace("\\", ""), eval_line

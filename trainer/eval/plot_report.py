@@ -124,7 +124,8 @@ def plot_with_intervals(ax, accs, xs, idx, style, label_text):
         return False
     x = [p[0] for p in pts]
     y = [p[1] for p in pts]
-    err = [[p[1] - p[2][0] for p in pts], [p[2][1] - p[1] for p in pts]]
+    # max(0, ...): at 0 % or 100 % the interval's end equals the point up to rounding
+    err = [[max(0.0, p[1] - p[2][0]) for p in pts], [max(0.0, p[2][1] - p[1]) for p in pts]]
     ax.errorbar(x, y, yerr=err, capsize=3, elinewidth=1, label=label_text, **style)
     return True
 
