@@ -45,6 +45,7 @@ function(chimera_use_pch target)
 endfunction()
 
 # Library targets, one per folder; dependencies point down DESIGN.md §3's table.
+add_subdirectory(common)
 add_subdirectory(models)
 add_subdirectory(data)
 add_subdirectory(checkpoints)

@@ -6,7 +6,7 @@
 #include <stdexcept>
 
 #include "checkpoints/durable_file.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 
 namespace chimera::checkpoints {
 namespace fs = std::filesystem;
@@ -45,11 +45,11 @@ Checkpoint Checkpoint::open(const fs::path& dir, bool verify) {
   if (!fs::exists(hash_path, ec)) throw std::invalid_argument(hash_path.string() + ": missing");
   std::string recorded = durable::read_file(hash_path);
   recorded = recorded.substr(0, recorded.find_first_of(" \n"));
-  if (recorded != Sha256::of_string(text)) {
+  if (recorded != common::Sha256::of_string(text)) {
     throw std::invalid_argument(manifest_path.string() + ": sha256 mismatch with manifest.sha256 (corrupt manifest)");
   }
   Checkpoint ckpt(dir, Manifest::from_yaml(text, manifest_path.string()));
-  if (Sha256::of_string(ckpt.manifest_.config) != ckpt.manifest_.config_sha256) {
+  if (common::Sha256::of_string(ckpt.manifest_.config) != ckpt.manifest_.config_sha256) {
     throw std::invalid_argument(manifest_path.string() + ": config text does not match config_sha256");
   }
   // Every file the manifest describes must be listed with a checksum.
@@ -83,7 +83,7 @@ std::string Checkpoint::verify_error() const {
     }
     std::string digest;
     try {
-      digest = Sha256::of_file(path);
+      digest = common::Sha256::of_file(path);
     } catch (const std::exception& e) {
       return e.what();
     }

@@ -11,7 +11,7 @@
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/durable_file.h"
 #include "checkpoints/rng_state.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "checkpoints/tensor_archive.h"
 
 #ifndef CHIMERA_VERSION
@@ -134,7 +134,7 @@ void Checkpointer::save(const SaveRequest& request) {
       m.created = utc_now();
       m.chimera_version = CHIMERA_VERSION;
       m.config = request.config;
-      m.config_sha256 = Sha256::of_string(request.config);
+      m.config_sha256 = common::Sha256::of_string(request.config);
       for (const auto& [name, module] : request.modules) {
         if (!valid_file_token(name)) throw std::invalid_argument("module name '" + name + "' must match [A-Za-z0-9_-]+");
         if (!module) throw std::invalid_argument("module '" + name + "' is null");
@@ -201,7 +201,7 @@ void write_files(Checkpointer::Pending* pending) {
   try {
     for (auto& [name, bytes] : pending->files) {
       durable::write_file(pending->staging / name, bytes);
-      pending->written.push_back({name, Sha256::of_string(bytes), static_cast<int64_t>(bytes.size())});
+      pending->written.push_back({name, common::Sha256::of_string(bytes), static_cast<int64_t>(bytes.size())});
       std::string().swap(bytes);  // free the copy as soon as it is on disk
     }
   } catch (const std::exception& e) {
@@ -255,7 +255,7 @@ void Checkpointer::publish(Pending& pending) {
       throw std::runtime_error("rank " + std::to_string(r) + " did not write " + path.string());
     }
     const std::string bytes = durable::read_file(path);
-    m.files.push_back({name, Sha256::of_string(bytes), static_cast<int64_t>(bytes.size())});
+    m.files.push_back({name, common::Sha256::of_string(bytes), static_cast<int64_t>(bytes.size())});
     torch::serialize::InputArchive archive;
     load_archive_bytes(bytes, path.string(), archive);
     Manifest::Rank rank;
@@ -269,7 +269,7 @@ void Checkpointer::publish(Pending& pending) {
   const std::string text = m.to_yaml();
   durable::write_file(pending.staging / Manifest::kFileName, text);
   // sha256sum format, so `sha256sum -c manifest.sha256` works by hand too.
-  durable::write_file(pending.staging / Manifest::kHashFileName, Sha256::of_string(text) + "  " + Manifest::kFileName + "\n");
+  durable::write_file(pending.staging / Manifest::kHashFileName, common::Sha256::of_string(text) + "  " + Manifest::kFileName + "\n");
   durable::sync_dir(pending.staging);
   stage("manifest");
 

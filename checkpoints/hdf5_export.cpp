@@ -5,7 +5,7 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 
 namespace chimera::checkpoints {
 namespace fs = std::filesystem;
@@ -93,7 +93,7 @@ int64_t export_hdf5(const Checkpoint& checkpoint, const fs::path& out) {
     attr_int(file.id, "format_version", m.format_version);
     attr_string(file.id, "config", m.config);
     attr_string(file.id, "source", checkpoint.dir().string());
-    attr_string(file.id, "checkpoint_sha256", Sha256::of_file(checkpoint.dir() / "manifest.yaml"));
+    attr_string(file.id, "checkpoint_sha256", common::Sha256::of_file(checkpoint.dir() / "manifest.yaml"));
     attr_string(file.id, "chimera_version", CHIMERA_VERSION);  // the binary that exported
     for (const auto& module : m.modules) {
       Handle group(H5Gcreate2(file.id, module.name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,

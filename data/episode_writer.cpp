@@ -171,7 +171,7 @@ nlohmann::json EpisodeWriter::finish(nlohmann::json manifest) {
       write_rows(schema::kEpisodeSceneSeed, H5T_NATIVE_INT64, i, &seeds_[i], 8);
     }
     nlohmann::json sha = nlohmann::json::object();
-    Sha256 all;
+    common::Sha256 all;
     for (auto& [name, h] : hashes_) {  // std::map: sorted by name
       const std::string hex = h.hex_digest();
       sha[name] = hex;
@@ -205,7 +205,7 @@ nlohmann::json EpisodeWriter::finish(nlohmann::json manifest) {
   finished_ = true;
   nlohmann::json sidecar = manifest;
   sidecar["file"] = std::filesystem::path(path_).filename().string();
-  sidecar["file_sha256"] = Sha256::of_file(path_);
+  sidecar["file_sha256"] = common::Sha256::of_file(path_);
   const std::string side = path_ + ".manifest.json";
   {
     std::ofstream out(side + ".tmp");

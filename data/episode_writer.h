@@ -20,7 +20,7 @@
 #include "data/episode.h"
 #include "data/odometry_error_options.h"
 #include "data/hdf5_util.h"
-#include "data/sha256.h"
+#include "common/sha256.h"
 
 namespace chimera::data {
 
@@ -63,7 +63,7 @@ class EpisodeWriter {
   EpisodeFileHeader header_;
   Hid file_;
   std::map<std::string, Hid> datasets_;
-  std::map<std::string, Sha256> hashes_;
+  std::map<std::string, common::Sha256> hashes_;
   std::vector<int32_t> lengths_;
   std::vector<int64_t> seeds_;
   int64_t next_ = 0;

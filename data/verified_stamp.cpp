@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "data/hdf5_util.h"
-#include "data/sha256.h"
+#include "common/sha256.h"
 
 namespace chimera::data {
 namespace {
@@ -69,7 +69,7 @@ void verify_against_manifest(const std::filesystem::path& file, bool force) {
   if (recorded.empty()) return;
   const std::filesystem::path stamp = file.string() + ".verified";
   if (!force && stamp_matches(stamp, {file})) return;
-  const std::string actual = Sha256::of_file(file.string());
+  const std::string actual = common::Sha256::of_file(file.string());
   if (actual != recorded) {
     throw DataError(file.string() + ": sha256 " + actual.substr(0, 12) + "... differs from the " +
                     recorded.substr(0, 12) + "... its manifest records (" + sidecar.filename().string() +

@@ -27,6 +27,7 @@ function(chimera_add_test_folder folder)
     PROPERTIES ENVIRONMENT "${CHIMERA_MPI_ENV}" TIMEOUT 600)
 endfunction()
 
+chimera_add_test_folder(common DEPS chimera_common)
 chimera_add_test_folder(models DEPS chimera_models)
 chimera_add_test_folder(data DEPS chimera_data)
 chimera_add_test_folder(checkpoints DEPS chimera_checkpoints)

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "checkpoints/durable_file.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "trainer/cache/cache_manifest.h"
 #include "trainer/cache/shard_writer.h"
 #include "data/segment_plan.h"
@@ -93,7 +93,7 @@ struct FakeCache {
       writer.append(rows);
       writer.finish();
       m.shards.push_back({name, r, rows.num_episodes(), rows.rows(), static_cast<int64_t>(fs::file_size(dir / name)),
-                          checkpoints::Sha256::of_file(dir / name)});
+                          common::Sha256::of_file(dir / name)});
       m.total_targets += rows.rows();
     }
     checkpoints::durable::replace_file(dir / kManifestFile, m.to_yaml());

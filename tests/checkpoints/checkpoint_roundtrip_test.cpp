@@ -8,7 +8,7 @@
 #include "checkpoints/checkpointer.h"
 #include "checkpoints/durable_file.h"
 #include "checkpoints/manifest.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 
 namespace chimera::checkpoints::testing {
 namespace {
@@ -20,11 +20,6 @@ void expect_same_params(TinyNet& a, TinyNet& b) {
     EXPECT_EQ(pa[i].first, pb[i].first);
     EXPECT_TRUE(torch::equal(pa[i].second, pb[i].second)) << pa[i].first;
   }
-}
-
-TEST(Sha256, KnownVectors) {
-  EXPECT_EQ(Sha256::of_string(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  EXPECT_EQ(Sha256::of_string("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
 }
 
 TEST(Base64, RoundTripsEveryLength) {
@@ -121,7 +116,7 @@ TEST(CheckpointRoundTrip, LayoutAndManifest) {
   EXPECT_EQ(m.modules[0].tensors, 5);
   EXPECT_EQ(m.modules[0].buffers, std::vector<std::string>{"count"});
   EXPECT_EQ(m.files.size(), 4u);  // model, optim, extra, rank-0
-  for (const auto& f : m.files) EXPECT_EQ(f.sha256, Sha256::of_file(dir / "step-000042" / f.name)) << f.name;
+  for (const auto& f : m.files) EXPECT_EQ(f.sha256, common::Sha256::of_file(dir / "step-000042" / f.name)) << f.name;
   auto names = module_tensors(*TinyNet());
   auto stored = ckpt.module_tensors("net");
   ASSERT_EQ(stored.size(), names.size());

@@ -5,7 +5,7 @@
 
 #include "data/episode_file.h"
 #include "data/episode_writer.h"
-#include "data/sha256.h"
+#include "common/sha256.h"
 #include "data/split_seeds.h"
 #include "test_util.h"
 
@@ -37,14 +37,6 @@ void expect_error(F f, std::initializer_list<std::string> fragments) {
   } catch (const DataError& e) {
     for (const auto& s : fragments) EXPECT_NE(std::string(e.what()).find(s), std::string::npos) << e.what();
   }
-}
-
-TEST(Sha256, KnownVectors) {
-  Sha256 a;
-  EXPECT_EQ(a.hex_digest(), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
-  Sha256 b;
-  b.update("abc", 3);
-  EXPECT_EQ(b.hex_digest(), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
 }
 
 TEST_F(EpisodeFileTest, ReadsWhatWasWritten) {
@@ -106,7 +98,7 @@ TEST_F(EpisodeFileTest, SameSeedByteIdenticalFileWhateverTheThreads) {
   auto o = tiny_options(dir_ + "/again.h5");
   o.threads = 1;
   simulate_split(o);
-  EXPECT_EQ(Sha256::of_file(path_), Sha256::of_file(o.out));
+  EXPECT_EQ(common::Sha256::of_file(path_), common::Sha256::of_file(o.out));
 }
 
 TEST_F(EpisodeFileTest, SplitsAreDisjoint) {

@@ -26,7 +26,7 @@
 #include <unistd.h>
 
 #include "checkpoints/durable_file.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/image_norm.h"
 #include "data/segment_plan.h"
 #include "launch/world.h"
@@ -81,7 +81,7 @@ void write_random_cache(const fs::path& dir, int64_t B, const std::vector<int64_
   m.created = utc_now();
   m.chimera_version = CHIMERA_VERSION;
   m.shards.push_back({name, 0, B, rows.rows(), static_cast<int64_t>(fs::file_size(dir / name)),
-                      checkpoints::Sha256::of_file(dir / name)});
+                      common::Sha256::of_file(dir / name)});
   checkpoints::durable::replace_file(dir / kManifestFile, m.to_yaml());
 }
 

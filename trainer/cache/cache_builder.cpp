@@ -11,7 +11,7 @@
 
 #include "checkpoints/durable_file.h"
 #include "checkpoints/folder_lock.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/image_norm.h"
 #include "launch/rank_zero.h"
 #include "launch/signals.h"
@@ -320,7 +320,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
     writer.finish();
   }
   const fs::path shard_path = out / shard_name;
-  const std::string sha = checkpoints::Sha256::of_file(shard_path);
+  const std::string sha = common::Sha256::of_file(shard_path);
   const auto bytes = static_cast<int64_t>(fs::file_size(shard_path));
 
   // Rank 0 lists every shard in the manifest, written last and atomically.

@@ -6,7 +6,7 @@
 
 #include "checkpoints/checkpoint.h"
 #include "checkpoints/checkpoint_store.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/hdf5_util.h"
 
 namespace chimera::trainer::cache {
@@ -54,7 +54,7 @@ std::string data_set_sha256(data::EpisodeDataset& dataset) {
   std::vector<std::string> shas;
   for (const auto& file : files) {
     std::string sha = manifest_data_sha(file);
-    if (sha.empty()) sha = checkpoints::Sha256::of_file(file);
+    if (sha.empty()) sha = common::Sha256::of_file(file);
     shas.push_back(sha);
   }
   if (shas.size() == 1) return shas[0];
@@ -62,7 +62,7 @@ std::string data_set_sha256(data::EpisodeDataset& dataset) {
   for (size_t i = 0; i < files.size(); ++i) {
     lines += std::filesystem::path(files[i]).filename().string() + ":" + shas[i] + "\n";
   }
-  return checkpoints::Sha256::of_string(lines);
+  return common::Sha256::of_string(lines);
 }
 
 CacheIdentity wanted_identity(const config::Config& config, data::EpisodeDataset& dataset,

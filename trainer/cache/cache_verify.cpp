@@ -7,7 +7,7 @@
 #include <set>
 
 #include "checkpoints/folder_lock.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/verified_stamp.h"
 #include "trainer/cache/cache_error.h"
 #include "trainer/cache/cache_manifest.h"
@@ -28,7 +28,7 @@ void check_shard(const fs::path& path, const ShardEntry& entry, const CacheManif
   if (size != entry.bytes) {
     problem(std::to_string(size) + " bytes, the manifest says " + std::to_string(entry.bytes) + " (truncated?)");
   }
-  const std::string sha = checkpoints::Sha256::of_file(path);
+  const std::string sha = common::Sha256::of_file(path);
   if (sha != entry.sha256) problem("sha256 mismatch (manifest " + entry.sha256 + ", file " + sha + ")");
   report.bytes += size;
   const CacheIdentity& id = manifest.identity;

@@ -6,7 +6,7 @@
 #include <cstring>
 
 #include "checkpoints/durable_file.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "trainer/cache/cache_error.h"
 
 namespace chimera::trainer::cache {
@@ -49,7 +49,7 @@ void write_chunk(const std::filesystem::path& path, const TargetRows& rows, Targ
   body.append(reinterpret_cast<const char*>(rows.index.data()), rows.index.size() * 8);
   body.append(reinterpret_cast<const char*>(rows.episodes.data()), rows.episodes.size() * 8);
   body.append(static_cast<const char*>(t.data_ptr()), t.numel() * t.element_size());
-  body += checkpoints::Sha256::of_string(body);
+  body += common::Sha256::of_string(body);
   checkpoints::durable::replace_file(path, body);
 }
 
@@ -71,7 +71,7 @@ std::optional<TargetRows> read_chunk(const std::filesystem::path& path, TargetDt
     return fail("not a chunk file (truncated?)");
   }
   const std::string body = bytes.substr(0, bytes.size() - kDigest);
-  if (checkpoints::Sha256::of_string(body) != bytes.substr(bytes.size() - kDigest)) return fail("sha256 mismatch");
+  if (common::Sha256::of_string(body) != bytes.substr(bytes.size() - kDigest)) return fail("sha256 mismatch");
   size_t at = sizeof(kMagic);
   const int64_t rows = take(body, at), episodes = take(body, at), s = take(body, at), e = take(body, at);
   const int64_t code = take(body, at);

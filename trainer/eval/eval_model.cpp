@@ -6,7 +6,7 @@
 
 #include "checkpoints/checkpoint.h"
 #include "checkpoints/checkpoint_store.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/episode_dataset.h"
 #include "data/episode_file.h"
 #include "data/image_norm.h"
@@ -50,7 +50,7 @@ LoadedModel load_model(const std::string& path, const torch::Device& device, boo
   const auto stored = config::parse_config(checkpoint.config(), dir.string() + "/manifest.yaml config");
   LoadedModel model;
   model.result.checkpoint_path = dir.string();
-  model.result.checkpoint_sha256 = checkpoints::Sha256::of_file(dir / "manifest.yaml");
+  model.result.checkpoint_sha256 = common::Sha256::of_file(dir / "manifest.yaml");
   const auto names = checkpoint.module_names();
   if (std::find(names.begin(), names.end(), "teacher") != names.end()) {
     model.teacher = make_teacher(stored, false);

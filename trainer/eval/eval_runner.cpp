@@ -8,7 +8,7 @@
 
 #include "checkpoints/checkpoint.h"
 #include "checkpoints/checkpoint_store.h"
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 #include "data/episode_dataset.h"
 #include "data/image_norm.h"
 #include "launch/rank_zero.h"

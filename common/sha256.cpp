@@ -1,4 +1,4 @@
-#include "checkpoints/sha256.h"
+#include "common/sha256.h"
 
 #include <openssl/evp.h>
 
@@ -6,11 +6,12 @@
 #include <stdexcept>
 #include <vector>
 
-namespace chimera::checkpoints {
+namespace chimera::common {
 
 struct Sha256::State {
   EVP_MD_CTX* ctx = nullptr;
   bool finished = false;
+  ~State() { EVP_MD_CTX_free(ctx); }
 };
 
 Sha256::Sha256() : state_(std::make_unique<State>()) {
@@ -20,7 +21,9 @@ Sha256::Sha256() : state_(std::make_unique<State>()) {
   }
 }
 
-Sha256::~Sha256() { EVP_MD_CTX_free(state_->ctx); }
+Sha256::~Sha256() = default;
+Sha256::Sha256(Sha256&&) noexcept = default;
+Sha256& Sha256::operator=(Sha256&&) noexcept = default;
 
 void Sha256::update(const void* data, size_t size) {
   if (state_->finished) throw std::logic_error("sha256: update after hex_digest");
@@ -65,4 +68,4 @@ std::string Sha256::of_file(const std::filesystem::path& path) {
   return h.hex_digest();
 }
 
-}  // namespace chimera::checkpoints
+}  // namespace chimera::common

@@ -1,11 +1,13 @@
 #pragma once
-// Incremental SHA-256 (OpenSSL), the checksum recorded for every checkpoint file.
+// Incremental SHA-256 (OpenSSL's, which uses the CPU's SHA instructions: the episode writer hashes
+// every frame on one thread, so a slow hash would cap simulate). The one hash of the project: the
+// data hashes in episode manifests, checkpoint files, cache shards.
 #include <cstddef>
 #include <filesystem>
 #include <memory>
 #include <string>
 
-namespace chimera::checkpoints {
+namespace chimera::common {
 
 class Sha256 {
  public:
@@ -13,6 +15,8 @@ class Sha256 {
   ~Sha256();
   Sha256(const Sha256&) = delete;
   Sha256& operator=(const Sha256&) = delete;
+  Sha256(Sha256&&) noexcept;
+  Sha256& operator=(Sha256&&) noexcept;
 
   void update(const void* data, size_t size);
   // Lower-case hex digest; the object cannot be updated afterwards.
@@ -28,4 +32,4 @@ class Sha256 {
   std::unique_ptr<State> state_;
 };
 
-}  // namespace chimera::checkpoints
+}  // namespace chimera::common
