@@ -10,6 +10,7 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
+#include "common/clock.h"
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/checkpointer.h"
 #include "checkpoints/folder_lock.h"
@@ -57,10 +58,6 @@ std::string resumed_config_note(const config::Config& stored, const config::Conf
   }
   if (changed > kShown) note += " and " + std::to_string(changed - kShown) + " more";
   return note;
-}
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 // The caching allocator's view of this rank's GPU (what the dashboard's GPU memory panel draws).
@@ -215,7 +212,7 @@ std::optional<checkpoints::Checkpoint> TrainingSession::resume() {
 }
 
 bool TrainingSession::time_is_up() const {
-  return config_.train.max_minutes > 0 && seconds_since(started_) >= 60.0 * config_.train.max_minutes;
+  return config_.train.max_minutes > 0 && common::seconds_since(started_) >= 60.0 * config_.train.max_minutes;
 }
 
 void TrainingSession::save(int64_t steps_done, const std::function<void(checkpoints::SaveRequest&)>& add_state) {
@@ -229,7 +226,7 @@ void TrainingSession::save(int64_t steps_done, const std::function<void(checkpoi
   request.optimizers = {{module_name_, optimizer_.get()}};
   if (add_state) add_state(request);
   checkpointer_->save(request);
-  if (monitor_) monitor_->metrics().on_checkpoint(seconds_since(start));
+  if (monitor_) monitor_->metrics().on_checkpoint(common::seconds_since(start));
 }
 
 void TrainingSession::require_finite_weights(int64_t steps_done) const {
@@ -385,7 +382,7 @@ TrainingSession::Outcome TrainingSession::run(const std::function<StepOutput(int
     report.sequences = out.sequences * world_size();
     report.frames = out.frames * world_size();
     report.data_wait_s = out.data_wait_s;
-    report.step_s = seconds_since(step_start);
+    report.step_s = common::seconds_since(step_start);
     report.exposed_allreduce_s = reducer_->stats().exposed_ms / 1000.0;
     pending = std::make_unique<PendingStep>(
         std::move(report), std::move(names),

@@ -1,5 +1,7 @@
 #include "trainer/bench/bench_report.h"
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <iomanip>
 #include <sstream>
@@ -7,17 +9,9 @@
 namespace chimera::bench {
 namespace {
 
-std::string json_escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (c == '\n') {
-      out += "\\n";
-      continue;
-    }
-    out += c;
-  }
-  return out;
+// A JSON string literal (quotes and every control character escaped; invalid UTF-8 replaced).
+std::string json_string(const std::string& text) {
+  return nlohmann::json(text).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 std::string to_text(const Value& value, bool json) {
@@ -28,7 +22,7 @@ std::string to_text(const Value& value, bool json) {
   }
   if (const auto* i = std::get_if<int64_t>(&value)) return std::to_string(*i);
   const auto& s = std::get<std::string>(value);
-  return json ? "\"" + json_escape(s) + "\"" : s;
+  return json ? json_string(s) : s;
 }
 
 }  // namespace
@@ -55,7 +49,7 @@ void Report::print_json(std::ostream& os) const {
     os << "  {";
     const auto& fields = records_[r].fields;
     for (size_t i = 0; i < fields.size(); ++i) {
-      os << (i ? ", " : "") << "\"" << json_escape(fields[i].first) << "\": " << to_text(fields[i].second, true);
+      os << (i ? ", " : "") << json_string(fields[i].first) << ": " << to_text(fields[i].second, true);
     }
     os << "}" << (r + 1 < records_.size() ? "," : "") << "\n";
   }

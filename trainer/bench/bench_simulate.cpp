@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "common/clock.h"
 #include "data/episode_simulator.h"
 #include "data/renderer.h"
 #include "data/rng.h"
@@ -19,10 +20,6 @@
 
 namespace chimera::bench {
 namespace {
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
 
 double thread_cpu_seconds() {
   timespec t;
@@ -67,7 +64,7 @@ void bench_simulate(const BenchArgs& args, Report& report) {
       }
       if (r >= args.warmup) {
         rates.push_back(frames / std::max(1e-9, thread_cpu_seconds() - c0));
-        wall_rates.push_back(frames / seconds_since(t0));
+        wall_rates.push_back(frames / common::seconds_since(t0));
       }
     }
     report.add("render")
@@ -93,7 +90,7 @@ void bench_simulate(const BenchArgs& args, Report& report) {
       cpu[t] = thread_cpu_seconds() - c0;
     });
   for (auto& th : pool) th.join();
-  const double sec = seconds_since(t0);
+  const double sec = common::seconds_since(t0);
   double cpu_total = 0;
   for (double c : cpu) cpu_total += c;
   report.add("episode")

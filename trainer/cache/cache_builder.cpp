@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "common/clock.h"
 #include "checkpoints/durable_file.h"
 #include "checkpoints/folder_lock.h"
 #include "common/sha256.h"
@@ -51,10 +52,6 @@ std::string build_record(const CacheIdentity& id, const config::Config& config, 
                 static_cast<long long>(id.dim), world, static_cast<long long>(config.cache.commit_episodes),
                 static_cast<long long>(config.cache.prefix_batch), static_cast<long long>(config.cache.compression));
   return text;
-}
-
-double seconds_since(std::chrono::steady_clock::time_point t) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
 std::string first_difference(const std::string& a, const std::string& b) {
@@ -282,7 +279,7 @@ int run_build_cache(const config::Config& config, BuildSummary* summary) {
     }
     if (delay > 0) std::this_thread::sleep_for(std::chrono::duration<double>(delay));
     const bool time_up =
-        config.train.max_minutes > 0 && seconds_since(process_start) >= 60.0 * config.train.max_minutes;
+        config.train.max_minutes > 0 && common::seconds_since(process_start) >= 60.0 * config.train.max_minutes;
     if ((launch::stop_requested() || time_up) && c + 1 < chunks.size()) {
       stopped_after = static_cast<int64_t>(c);
       break;

@@ -2,6 +2,8 @@
 //   chimera info --config configs/paper-student.yaml [--json] [--seq-len T]
 // The models are really constructed (one at a time; ~2.3 GB and ~3.4 GB at paper size), so the
 // counts are those of the modules training will use.
+#include <nlohmann/json.hpp>
+
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -36,13 +38,10 @@ std::string human(double v) {
   return os.str();
 }
 
+// The inside of a JSON string literal: nlohmann's escaping (quotes, backslashes, control characters).
 std::string json_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out;
+  const std::string quoted = nlohmann::json(s).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  return quoted.substr(1, quoted.size() - 2);
 }
 
 }  // namespace
