@@ -11,8 +11,8 @@
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/durable_file.h"
 #include "checkpoints/rng_state.h"
-#include "common/sha256.h"
 #include "checkpoints/tensor_archive.h"
+#include "common/sha256.h"
 
 #ifndef CHIMERA_VERSION
 #define CHIMERA_VERSION "unknown"

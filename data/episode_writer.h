@@ -16,11 +16,11 @@
 #include <string>
 #include <vector>
 
+#include "common/sha256.h"
 #include "data/camera.h"
 #include "data/episode.h"
-#include "data/odometry_error_options.h"
 #include "data/hdf5_util.h"
-#include "common/sha256.h"
+#include "data/odometry_error_options.h"
 
 namespace chimera::data {
 

@@ -6,8 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "data/hdf5_util.h"
 #include "common/sha256.h"
+#include "data/hdf5_util.h"
 
 namespace chimera::data {
 namespace {

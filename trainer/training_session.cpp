@@ -10,10 +10,10 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
-#include "common/clock.h"
 #include "checkpoints/checkpoint_store.h"
 #include "checkpoints/checkpointer.h"
 #include "checkpoints/folder_lock.h"
+#include "common/clock.h"
 #include "launch/signals.h"
 #include "launch/world.h"
 #include "models/attention.h"

@@ -12,9 +12,9 @@
 
 #include "checkpoints/durable_file.h"
 #include "common/sha256.h"
+#include "data/segment_plan.h"
 #include "trainer/cache/cache_manifest.h"
 #include "trainer/cache/shard_writer.h"
-#include "data/segment_plan.h"
 
 namespace chimera::trainer::cache::testing {
 

@@ -3,9 +3,9 @@
 #include <filesystem>
 #include <fstream>
 
+#include "common/sha256.h"
 #include "data/episode_file.h"
 #include "data/episode_writer.h"
-#include "common/sha256.h"
 #include "data/split_seeds.h"
 #include "test_util.h"
 

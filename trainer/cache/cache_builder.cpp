@@ -9,9 +9,9 @@
 #include <sstream>
 #include <thread>
 
-#include "common/clock.h"
 #include "checkpoints/durable_file.h"
 #include "checkpoints/folder_lock.h"
+#include "common/clock.h"
 #include "common/sha256.h"
 #include "data/image_norm.h"
 #include "launch/rank_zero.h"
