@@ -22,12 +22,7 @@ Monitor::Monitor(const MonitorOptions &options, const RankInfo &rank,
   MetricLabels labels{options_.job, stage_name(stage_), rank_.rank, rank_.host};
   metrics_ = std::make_unique<TrainingMetrics>(registry_, labels,
                                                options_.checkpoint_every_steps);
-  process_ = std::make_shared<ProcessMetrics>(
-      *registry_, std::map<std::string, std::string>{
-                      {"job", labels.job},
-                      {"stage", labels.stage},
-                      {"rank", std::to_string(labels.rank)},
-                      {"host", labels.host}});
+  process_ = std::make_unique<ProcessMetrics>(*registry_, labels.as_map());
   ProcessMetrics *process = process_.get(); // outlives exporter and pusher
   if (options_.enabled) {
     exporter_ = std::make_unique<MetricsExporter>(

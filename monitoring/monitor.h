@@ -70,7 +70,7 @@ private:
   Logger log_;
   std::shared_ptr<prometheus::Registry> registry_;
   std::unique_ptr<TrainingMetrics> metrics_;
-  std::shared_ptr<ProcessMetrics> process_;
+  std::unique_ptr<ProcessMetrics> process_; // before exporter_ and pusher_: outlives both
   std::unique_ptr<MetricsExporter> exporter_;
   std::unique_ptr<PushgatewayPusher> pusher_;
 };

@@ -88,6 +88,9 @@ ProcessMetrics::ProcessMetrics(prometheus::Registry &registry,
   open_fds_ = gauge("process_open_fds", "Number of open file descriptors");
   max_fds_ = gauge("process_max_fds", "Maximum number of open file descriptors");
   threads_ = gauge("process_threads", "Number of OS threads in the process");
+  const ProcStat s = read_stat();  // the start time does not change: read it once
+  if (s.ok)
+    start_->Set(boot_time_s() + s.start_ticks / static_cast<double>(sysconf(_SC_CLK_TCK)));
   refresh();
 }
 
@@ -102,7 +105,6 @@ void ProcessMetrics::refresh() {
   }
   resident_->Set(s.rss_pages * static_cast<double>(sysconf(_SC_PAGESIZE)));
   virtual_->Set(s.vsize);
-  start_->Set(boot_time_s() + s.start_ticks / static_cast<double>(sysconf(_SC_CLK_TCK)));
   threads_->Set(s.threads);
   open_fds_->Set(count_open_fds());
   rlimit limit{};

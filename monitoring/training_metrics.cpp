@@ -57,10 +57,7 @@ TrainingMetrics::TrainingMetrics(std::shared_ptr<prometheus::Registry> registry,
     throw std::invalid_argument(
         "TrainingMetrics: stage must be teacher|distill|pretrain|cache|eval (got '" +
         labels_.stage + "')");
-  const prometheus::Labels constant = {{"job", labels_.job},
-                                       {"stage", labels_.stage},
-                                       {"rank", std::to_string(labels_.rank)},
-                                       {"host", labels_.host}};
+  const prometheus::Labels constant = labels_.as_map();
   auto &r = *registry_;
   using prometheus::BuildCounter;
   using prometheus::BuildGauge;

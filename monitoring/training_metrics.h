@@ -30,6 +30,11 @@ struct MetricLabels {
   std::string stage = "teacher"; // teacher|distill|cache|eval
   int rank = 0;
   std::string host;
+
+  // {job, stage, rank, host} as Prometheus label pairs.
+  std::map<std::string, std::string> as_map() const {
+    return {{"job", job}, {"stage", stage}, {"rank", std::to_string(rank)}, {"host", host}};
+  }
 };
 
 class TrainingMetrics {

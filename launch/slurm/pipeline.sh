@@ -144,10 +144,10 @@ mkdir -p "$run_dir/arrays"
 # submit_students NAME DEPENDENCY SBATCH_ARGS LINES...: one job, or an array over the lines. Order
 # of the words: student_keys, the line (one job), the user's keys after -- (they win), forced_keys
 # (Kinaema's λ = 0 wins over a λ meant for the students); an array task's line comes after all.
+# Called as $(submit_students ...): its ARRAY_FILE stays in that subshell.
 submit_students() {
   local name=$1 dep=$2 args=$3 words=()
   shift 3
-  ARRAY_FILE=""
   if [ $# -gt 1 ]; then
     ARRAY_FILE=$run_dir/arrays/$name.txt
     printf '%s\n' "$@" >"$ARRAY_FILE"
@@ -156,7 +156,6 @@ submit_students() {
   fi
   submit "$dep" "$args" distill.sbatch --config "$student_config" "${student_keys[@]}" "${words[@]}" \
     "${extra[@]}" "${forced_keys[@]}"
-  ARRAY_FILE=""
 }
 student_keys=("distill.teacher_checkpoint=$teacher_ckpt" "distill.cache=$cache_out")
 forced_keys=()
