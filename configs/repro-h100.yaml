@@ -43,6 +43,24 @@ model:
     layers: 2
     heads: 4
     gru_layers: 2
+    # Table 1's recurrent baselines (scripts/repro.sh gru|lru|xlstm|moog|ema, trained like Kinaema:
+    # L_RPE only), each memory in the same ratio to Kinaema's (20 x 128 = 2 560 values here) as at
+    # the paper's sizes (models/student_memory.h): GRU and LRU 1/20, EMA 2x, MooG 8.5x, xLSTM 40x.
+    gru:
+      hidden: 128
+    lru:
+      state: 64         # complex: 128 real values
+      readout: 128
+    ema:
+      slots: 20
+      dim: 256          # 2x (2.5x at the paper's sizes): keeps its checkpoint < 16 MB
+    moog:
+      tokens: 340
+      dim: 64
+      heads: 2
+    xlstm:
+      heads: 4
+      head_dim: 160
   teacher:
     tokens: 20
     dim: 128
@@ -51,6 +69,11 @@ model:
     # frames indexed by age, with random training offsets (train.timestep_offset_max): the only
     # change that kept the teacher above the prior at T = 800 (docs/results/2026-12-21-teacher-shift-ablation)
     timestep_index: age
+    # each frame's pose relative to the newest frame, integrated from the odometry, embedded into
+    # its token: a labelled deviation (the paper embeds u_t alone) that took the teacher off the
+    # prior under the test shift (docs/results/2026-12-22-teacher-pose-embedding). The students
+    # read u_t alone, as the paper's do.
+    pose_embedding: newest
   decoder:
     dim: 64
     blocks: 1

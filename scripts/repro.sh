@@ -3,13 +3,16 @@
 # distilled from its cached bottleneck, Kinaema baseline (same student, lambda = 0), eval.
 #   scripts/repro.sh STAGE...     stages run in order; "a+b" runs a and b at the same time
 # STAGE: data | encoder | calibrate | teacher | history | teacher-check | cache | chimera | chimera@W |
-#        kinaema | eval | eval-train-motion | pack DIR | unpack DIR, and a student stage at another
-#        seed: STUDENT.sN
+#        kinaema | gru | lru | xlstm | moog | ema | eval | eval-train-motion | pack DIR | unpack DIR,
+#        and a student stage at another seed: STUDENT.sN
 # encoder pre-trains the frame encoder's ViT (chimera pretrain-encoder, REPRO_ENCODER_STEPS steps,
 # default 3000) into ROOT/encoder; once ROOT/encoder/encoder.pt exists, every later training
 # stage starts its ViTs from it (model.encoder.weights).
 # history is the History Transformer baseline (the teacher without its bottleneck, paper Table 3),
 # trained in ROOT/history on the teacher's schedule ("teacher+history" runs both at once).
+# gru, lru, xlstm, moog, ema are Table 1's recurrent baselines: the student with that memory
+# (model.student.kind, sized by the config's model.student.KIND), trained like Kinaema (L_RPE only)
+# in ROOT/KIND.
 # chimera@W is Chimera at distill.weight (lambda) W in ROOT/chimera-lambda-W, beside the config's
 # lambda in ROOT/chimera: a lambda sweep, e.g. "chimera+chimera@0.01+kinaema" runs three at once.
 # STUDENT.sN (chimera.s2, chimera@0.01.s2, kinaema.s2) trains that student with train.seed = N in
@@ -117,6 +120,7 @@ stage() {
     chimera) student_stage chimera "${teacher_keys[@]}" ;;
     chimera@*) student_stage "chimera-lambda-${1#chimera@}" "${teacher_keys[@]}" "distill.weight=${1#chimera@}" ;;
     kinaema) student_stage kinaema distill.weight=0 ;;
+    gru | lru | xlstm | moog | ema) student_stage "$1" distill.weight=0 "model.student.kind=$1" ;;
     eval) evaluate eval test ;;
     eval-train-motion)
       # held-out val scenes as long as the test's, with the training motion: where the teacher is in
@@ -264,9 +268,11 @@ student_batch_key() {  # the students' train.batch_size key: REPRO_STUDENT_BATCH
   [ -z "$batch" ] || echo "train.batch_size=$batch"
 }
 
-run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, the Kinaema runs
+run_dirs() {  # the training runs ROOT holds: teacher, History Transformer, the Chimera runs, the
+  # Kinaema runs, the recurrent baselines (in Table 1's order)
   local run
-  for run in teacher history chimera "$root"/chimera-seed-* "$root"/chimera-lambda-* kinaema "$root"/kinaema-seed-*; do
+  for run in teacher history chimera "$root"/chimera-seed-* "$root"/chimera-lambda-* kinaema "$root"/kinaema-seed-* \
+    moog lru ema xlstm gru; do
     run=${run##*/}
     [ -d "$root/$run" ] && echo "$run"
   done

@@ -193,3 +193,39 @@ def test_calibrate_counts_teacher_steps_at_the_curriculum_mean_length(tmp_path):
     r = repro(tmp_path / "bad", "calibrate", REPRO_CALIBRATED_RATES="100 0")
     assert r.returncode != 0 and "need three rates > 0" in r.stderr, r.stdout + r.stderr
     assert not (tmp_path / "bad" / "steps.env").exists()
+
+
+def test_baseline_stages_train_the_student_with_that_memory_on_rpe_alone(tmp_path):
+    """Table 1's recurrent baselines: one stage per memory kind, each the student with that memory
+    (sized by the config's model.student.KIND section), distill.weight 0 like Kinaema, side by side
+    on the calibrated schedule, all evaluated under their own names."""
+    root = tmp_path / "repro"
+    kinds = ("gru", "lru", "xlstm", "moog", "ema")
+    r = repro(root, "data", "calibrate", "+".join(kinds), "eval", REPRO_CALIBRATED_RATES="100 200 4",
+              REPRO_STUDENT_BATCH="2")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    steps = int(steps_env(root)["STUDENT_STEPS"])  # 4 seq/s x 2 s / 2 = 4
+    assert steps == 4, steps_env(root)
+    tiny = yaml.safe_load((SOURCE_DIR / "configs" / "tiny.yaml").read_text())["model"]["student"]
+    for kind in kinds:
+        config = yaml.safe_load((root / kind / "config.yaml").read_text())
+        student = config["model"]["student"]
+        assert student["kind"] == kind and student[kind] == {**student[kind], **tiny[kind]}, (kind, student)
+        assert config["distill"]["weight"] == 0 and config["train"]["steps"] == steps, kind
+        assert (root / kind / "checkpoints" / f"step-{steps:06d}").is_dir(), kind
+    names = [m["name"] for m in json.loads((root / "eval" / "results.json").read_text())["models"]]
+    assert sorted(names) == ["EMA", "GRU", "LRU", "MooG", "xLSTM"], names
+
+
+def test_every_repro_run_fits_a_committable_checkpoint():
+    """configs/repro-h100.yaml promises checkpoints (weights + two AdamW moments, float32) under the
+    16 MB that a result may commit, for the teacher and every Table 1 student kind."""
+    config = str(SOURCE_DIR / "configs" / "repro-h100.yaml")
+    for kind in ("kinaema", "gru", "lru", "xlstm", "moog", "ema"):
+        info = subprocess.run([str(CHIMERA_BIN), "info", "--config", config, f"model.student.kind={kind}"],
+                              capture_output=True, text=True, timeout=120)
+        assert info.returncode == 0, info.stderr
+        totals = [int(n) for n in re.findall(r"^  total\s+(\d+)", info.stdout, re.M)]
+        assert len(totals) == 2, info.stdout  # student, teacher
+        for params in totals:
+            assert 3 * 4 * params < 15 * 2**20, (kind, params)
