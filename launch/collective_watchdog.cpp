@@ -14,6 +14,7 @@ namespace {
 
 constexpr int kQueryTag = 7101;
 constexpr int kReplyTag = 7102;
+constexpr std::chrono::seconds kAbortGrace{3};
 
 std::string host_name() {
   char buf[256] = {0};
@@ -22,6 +23,19 @@ std::string host_name() {
 }
 
 }  // namespace
+
+std::vector<std::string> CollectiveWatchdog::host_names(MPI_Comm comm) {
+  constexpr int kMax = 256;
+  int size = 1;
+  MPI_Comm_size(comm, &size);
+  std::vector<char> mine(kMax, 0), all(static_cast<size_t>(kMax) * size, 0);
+  const std::string me = host_name();
+  me.copy(mine.data(), kMax - 1);
+  MPI_Allgather(mine.data(), kMax, MPI_CHAR, all.data(), kMax, MPI_CHAR, comm);
+  std::vector<std::string> hosts;
+  for (int p = 0; p < size; ++p) hosts.emplace_back(all.data() + static_cast<size_t>(p) * kMax);
+  return hosts;
+}
 
 CollectiveWatchdog::CollectiveWatchdog(Options options) : options_(std::move(options)) {
   thread_ = std::thread([this] { loop(); });
@@ -134,17 +148,25 @@ void CollectiveWatchdog::on_timeout(uint64_t seq, const std::string& description
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
       }
     }
+    auto host_of = [&](int p) {
+      return p < static_cast<int>(options_.hosts.size()) ? options_.hosts[p] : std::string();
+    };
+    auto on_host = [&](int p) { return host_of(p).empty() ? std::string() : "; host " + host_of(p); };
     std::ostringstream late;
     int n_late = 0;
+    // Per host: its ranks, and those of them that did not answer (a whole silent host is lost).
+    std::map<std::string, std::pair<std::vector<int>, std::vector<int>>> by_host;
     for (int p = 0; p < world; ++p) {
+      if (!host_of(p).empty()) by_host[host_of(p)].first.push_back(p);
       if (p == options_.rank) continue;
       auto it = replies.find(p);
       if (it == replies.end()) {
-        late << (n_late++ ? "; " : "") << p << " (did not answer: dead or frozen)";
+        late << (n_late++ ? "; " : "") << p << " (did not answer: dead or frozen" << on_host(p) << ")";
+        if (!host_of(p).empty()) by_host[host_of(p)].second.push_back(p);
       } else if (it->second[0] < static_cast<int64_t>(seq)) {
         late << (n_late++ ? "; " : "") << p << " (has not entered it: last entered #" << it->second[0] << ", "
              << (it->second[2] >= 0 ? "waiting in #" + std::to_string(it->second[2]) : std::string("not in a collective"))
-             << ")";
+             << on_host(p) << ")";
       }
     }
     if (n_late) {
@@ -152,6 +174,15 @@ void CollectiveWatchdog::on_timeout(uint64_t seq, const std::string& description
     } else {
       os << "; every rank entered it (the transport is stuck)";
     }
+    std::ostringstream lost;
+    int n_lost = 0;
+    for (const auto& [host, ranks] : by_host) {
+      if (ranks.second.empty() || ranks.second.size() != ranks.first.size()) continue;
+      lost << (n_lost++ ? "; " : "") << host << " (rank" << (ranks.second.size() > 1 ? "s " : " ");
+      for (size_t i = 0; i < ranks.second.size(); ++i) lost << (i ? ", " : "") << ranks.second[i];
+      lost << " did not answer)";
+    }
+    if (n_lost) os << "; lost host(s): " << lost.str();
   } else if (world > 1) {
     os << "; the late rank is unknown (no MPI peer queries)";
   }
@@ -159,6 +190,13 @@ void CollectiveWatchdog::on_timeout(uint64_t seq, const std::string& description
   std::fputs(os.str().c_str(), stderr);
   std::fflush(stderr);
   if (options_.before_abort) options_.before_abort();
+  // MPI_Abort asks the launcher to end every rank and may wait on it; with a host gone, mpirun
+  // waits for that host's daemon until TCP gives up (minutes), and this rank with it. It exits
+  // on its own after kAbortGrace instead, so the survivors of a lost host do end in time.
+  std::thread([] {
+    std::this_thread::sleep_for(kAbortGrace);
+    std::_Exit(1);
+  }).detach();
   if (mpi_usable()) MPI_Abort(MPI_COMM_WORLD, 1);
   std::_Exit(1);
 }

@@ -7,7 +7,8 @@
 // run even when the rank's main thread is stuck in compute) which collective it
 // has entered, prints
 //   chimera: rank 0 (host a): collective all_reduce #12 ... on mpi did not complete
-//   within 3 s; late rank(s): 1 (has not entered it: last entered #11, idle) ...
+//   within 3 s; late rank(s): 1 (has not entered it: last entered #11, idle; host b) ...
+// and, when no rank of a host answers, "lost host(s): b (ranks 2, 3 did not answer)",
 // to stderr, runs the backend's abort (ncclCommAbort) and calls MPI_Abort.
 #include <mpi.h>
 
@@ -21,6 +22,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 #include <array>
 
 namespace chimera::launch {
@@ -35,9 +37,15 @@ class CollectiveWatchdog {
     // Private communicator for the "where are you?" queries; MPI_COMM_NULL
     // disables them (the message then cannot name the late rank).
     MPI_Comm peer_comm = MPI_COMM_NULL;
+    // Host name of every rank (host_names()), so the message names the host of a late
+    // rank; empty: hosts are not named.
+    std::vector<std::string> hosts;
     // Runs before MPI_Abort (NCCL: ncclCommAbort so no kernel stays stuck).
     std::function<void()> before_abort;
   };
+
+  // Every rank's host name, gathered over `comm` (collective: call it on every rank).
+  static std::vector<std::string> host_names(MPI_Comm comm);
 
   explicit CollectiveWatchdog(Options options);
   ~CollectiveWatchdog();

@@ -93,6 +93,7 @@ MpiCommunicator::MpiCommunicator(MPI_Comm parent, const CommunicatorOptions& opt
   wd.world_size = size_;
   wd.backend = "mpi";
   wd.peer_comm = peer_comm_;
+  if (peer_queries) wd.hosts = CollectiveWatchdog::host_names(comm_);
   watchdog_ = std::make_unique<CollectiveWatchdog>(wd);
   worker_ = std::thread([this] { worker_loop(); });
 }

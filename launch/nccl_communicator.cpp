@@ -72,6 +72,7 @@ NcclCommunicator::NcclCommunicator(MPI_Comm parent, int device_index, const Comm
   wd.world_size = size_;
   wd.backend = "nccl";
   wd.peer_comm = peer_comm_;
+  if (peer_comm_ != MPI_COMM_NULL) wd.hosts = CollectiveWatchdog::host_names(peer_comm_);
   ncclComm_t comm = comm_;
   wd.before_abort = [comm] { ncclCommAbort(comm); };
   watchdog_ = std::make_unique<CollectiveWatchdog>(wd);
