@@ -43,6 +43,8 @@
 #   OMPI_MCA_btl        OpenMPI byte-transfer layers for the CPU collectives, e.g. "self,vader,tcp"
 #                       (OMPI_MCA_* are read by mpirun itself and forwarded to every rank)
 #   OMPI_MCA_btl_tcp_if_include  the interface for MPI's TCP traffic (same rule as NCCL's)
+#   OMPI_MCA_plm_rsh_agent  how mpirun starts its daemon on the other hosts (default ssh; the
+#                       multi-node test uses tests/multinode/enter_host.sh, see CLUSTER.md)
 # Running as root (containers): --allow-run-as-root is added when uid is 0.
 # Signals: SIGUSR1 to mpirun (this script exec's it) is forwarded to every rank at once: the
 # graceful stop (checkpoint, exit 75). SIGTERM makes mpirun end the job (SIGTERM to the ranks

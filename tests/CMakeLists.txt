@@ -70,3 +70,6 @@ endforeach()
 # the repro pipeline never beside them.
 set_tests_properties(py.test_slurm_jobs py.test_repro_script PROPERTIES RESOURCE_LOCK whole_machine_pipelines)
 set_tests_properties(py.test_slurm_jobs PROPERTIES RUN_SERIAL TRUE)
+# The multi-node tests (network namespaces as hosts) time how fast the survivors of a lost host
+# end, against distributed.timeout_s: alone, not beside whatever else would share the 2 cores.
+set_tests_properties(py.test_multinode PROPERTIES RUN_SERIAL TRUE)
