@@ -12,9 +12,11 @@ Files are shared, as on a cluster with a shared file system.
 
 Everything (processes in the namespaces, namespaces, their veths, /etc/netns/NS) is removed on
 exit, also after a failure or a half-done setup. Names carry this process's pid, so two test runs
-side by side do not meet.
+side by side do not meet, and a run that was killed before it could clean up (ctest's timeout) is
+swept away by the next one: namespaces "chm<pid>-..." whose pid is gone.
 """
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -48,10 +50,34 @@ def netns_unavailable():
     return ""
 
 
+def _remove_netns(ns):
+    p = _ip("netns", "pids", ns, check=False)
+    for pid in p.stdout.split() if p.returncode == 0 else []:
+        try:
+            os.kill(int(pid), signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    _ip("netns", "del", ns, check=False)
+    hosts_dir = ETC_NETNS / ns
+    if hosts_dir.is_dir():
+        for f in hosts_dir.iterdir():
+            f.unlink()
+        hosts_dir.rmdir()
+
+
+def sweep_stale():
+    """Removes the namespaces of earlier runs whose process is gone (killed before its cleanup)."""
+    p = _ip("netns", "list", check=False)
+    for line in p.stdout.splitlines():
+        m = re.match(r"(chm(\d+)-\S+)", line)
+        if m and not Path(f"/proc/{m.group(2)}").exists():
+            _remove_netns(m.group(1))
+
+
 class NetnsHosts:
     def __init__(self, names, workdir):
         self.names = list(names)
-        tag = f"chm{os.getpid() % 100000}"
+        tag = f"chm{os.getpid()}"  # interface names stay within 15 characters: chm4194304h0
         self.netns = {h: f"{tag}-{h}" for h in self.names}
         self.switch = f"{tag}-sw"
         # A /24 of 10/8 picked by pid: unique enough across concurrent runs, and private anyway.
@@ -64,6 +90,7 @@ class NetnsHosts:
 
     # -- setup / teardown -------------------------------------------------------------------------
     def __enter__(self):
+        sweep_stale()
         try:
             self._create()
         except BaseException:
@@ -97,6 +124,7 @@ class NetnsHosts:
         self.map_file.write_text("".join(f"{h} {self.netns[h]}\n" for h in self.names))
 
     def _veth_names(self, i):
+        # Pairs are made in the machine's namespace, so their names carry the tag too.
         return f"{self.switch[:-3]}h{i}", f"{self.switch[:-3]}p{i}"
 
     def destroy(self):
@@ -105,12 +133,7 @@ class NetnsHosts:
             _ip("link", "del", self._veth_names(i)[0], check=False)
         for ns in [*self.netns.values(), self.switch]:
             self.kill_all(ns)
-            _ip("netns", "del", ns, check=False)
-            hosts_dir = ETC_NETNS / ns
-            if hosts_dir.is_dir():
-                for f in hosts_dir.iterdir():
-                    f.unlink()
-                hosts_dir.rmdir()
+            _remove_netns(ns)
 
     # -- processes ---------------------------------------------------------------------------------
     def pids(self, host_or_ns):

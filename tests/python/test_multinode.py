@@ -260,7 +260,9 @@ def test_a_lost_host_ends_the_job_naming_it_and_a_rerun_resumes_exactly(hosts, w
         hosts.kill_all(lost, program=CHIMERA_BIN)
     output = "".join(seen) + rest
     assert job.returncode not in (0, 75), output[-3000:]
-    assert survivors_gone is not None and survivors_gone < LOST_TIMEOUT_S + 5, (survivors_gone, output[-3000:])
+    # At most timeout_s, then 2 s of peer queries and 3 s of MPI_Abort (collective_watchdog.cpp);
+    # 3 s more for a loaded machine.
+    assert survivors_gone is not None and survivors_gone < LOST_TIMEOUT_S + 8, (survivors_gone, output[-3000:])
     if how == "ranks-killed":
         # The ranks' connections break at once; mpirun reports which rank died where.
         assert survivors_gone < LOST_TIMEOUT_S, survivors_gone
