@@ -69,15 +69,16 @@ def sweep_stale():
     """Removes the namespaces of earlier runs whose process is gone (killed before its cleanup)."""
     p = _ip("netns", "list", check=False)
     for line in p.stdout.splitlines():
-        m = re.match(r"(chm(\d+)-\S+)", line)
+        m = re.match(r"(chm(\d+)[a-z]*-\S+)", line)
         if m and not Path(f"/proc/{m.group(2)}").exists():
             _remove_netns(m.group(1))
 
 
 class NetnsHosts:
-    def __init__(self, names, workdir):
+    def __init__(self, names, workdir, suffix=""):
+        """`suffix` (a few letters) tells apart several sets of hosts of one process."""
         self.names = list(names)
-        tag = f"chm{os.getpid()}"  # interface names stay within 15 characters: chm4194304h0
+        tag = f"chm{os.getpid()}{suffix}"  # interface names stay within 15 characters: chm4194304h0
         self.netns = {h: f"{tag}-{h}" for h in self.names}
         self.switch = f"{tag}-sw"
         # A /24 of 10/8 picked by pid: unique enough across concurrent runs, and private anyway.

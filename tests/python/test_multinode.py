@@ -73,15 +73,21 @@ def mpi_env(hosts, log_dir):
             "CHIMERA_LOG_DIR": str(log_dir), "CHIMERA_BIN": CHIMERA_BIN}
 
 
-def across_hosts(hosts, work, stage, *args, log="logs/mpirun"):
-    """argv and env of `launch/mpirun.sh -H nodea:2,nodeb:2 --ppn 2 -- STAGE --config tiny ARGS`."""
-    host_list = ",".join(f"{h}:{PER_HOST}" for h in HOSTS)
-    argv = [MPIRUN_SH, "-H", host_list, "--ppn", PER_HOST, "--", stage, "--config", TINY, *args]
+def across_hosts(hosts, work, stage, *args, log="logs/mpirun", hostfile=False):
+    """argv and env of `launch/mpirun.sh -H nodea:2,nodeb:2 --ppn 2 -- STAGE --config tiny ARGS`
+    (with `hostfile`: --hostfile FILE, a line "HOST slots=2" per host)."""
+    if hostfile:
+        path = work / "hosts.txt"
+        path.write_text("".join(f"{h} slots={PER_HOST}\n" for h in HOSTS))
+        where = ["--hostfile", path]
+    else:
+        where = ["-H", ",".join(f"{h}:{PER_HOST}" for h in HOSTS)]
+    argv = [MPIRUN_SH, *where, "--ppn", PER_HOST, "--", stage, "--config", TINY, *args]
     return argv, mpi_env(hosts, work / log)
 
 
-def run_across_hosts(hosts, work, stage, *args, log="logs/mpirun", timeout=300):
-    argv, env = across_hosts(hosts, work, stage, *args, log=log)
+def run_across_hosts(hosts, work, stage, *args, log="logs/mpirun", timeout=300, hostfile=False):
+    argv, env = across_hosts(hosts, work, stage, *args, log=log, hostfile=hostfile)
     p = hosts.run(HEAD, argv, env=env, cwd=work, timeout=timeout)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     return p
@@ -126,6 +132,22 @@ def test_each_host_has_its_own_name_address_and_only_the_shared_link(hosts):
         assert hosts.run(h, "ip route get 1.1.1.1").returncode != 0
 
 
+def test_the_hosts_are_removed_after_a_failure(hosts, tmp_path):
+    made = []
+    with pytest.raises(RuntimeError, match="a failing test"):
+        with NetnsHosts(["x1", "x2"], tmp_path, suffix="f") as extra:
+            made = [*extra.netns.values(), extra.switch]
+            sleeper = extra.popen("x1", ["sleep", "600"])
+            wait_for(lambda: extra.pids_of("x1", "sleep"), timeout=10, what="the sleeper")
+            raise RuntimeError("a failing test")
+    assert sleeper.wait(timeout=10) == -signal.SIGKILL  # killed with its namespace
+    listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert not [ns for ns in made if ns in listed], listed
+    assert not [ns for ns in made if Path("/etc/netns", ns).exists()]
+    links = subprocess.run(["ip", "-o", "link"], capture_output=True, text=True).stdout
+    assert extra.switch[:-3] not in links, links  # no veth left in the machine's namespace
+
+
 # --- mpirun across hosts ----------------------------------------------------------------------
 
 def test_teacher_and_student_on_two_hosts_equal_one_rank(hosts, work):
@@ -143,8 +165,11 @@ def test_teacher_and_student_on_two_hosts_equal_one_rank(hosts, work):
 
     student = ["distill.teacher=live", "distill.teacher_checkpoint=runs/teacher-1", *common]
     one_rank(work, "distill", *student, "distill.out=runs/student-1")
-    run_across_hosts(hosts, work, "distill", *student, "distill.out=runs/student-4", log="logs/student-4")
+    # The student from a host file (the other documented way to name the hosts).
+    run_across_hosts(hosts, work, "distill", *student, "distill.out=runs/student-4", log="logs/student-4",
+                     hostfile=True)
     assert max_abs_diff(work, "runs/student-1", "runs/student-4") <= 1e-5
+    assert world_lines(work / "logs" / "student-4") == {r: (h, local, PER_HOST) for r, h, local in LAYOUT}
 
 
 # --- monitoring across hosts --------------------------------------------------------------------
