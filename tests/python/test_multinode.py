@@ -55,7 +55,7 @@ def hosts(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def work(tmp_path_factory):
-    """The tiny train split, and logs/ for the SLURM jobs (sbatch does not create it)."""
+    """The tiny train split (datasets/), and logs/ for the ranks' logs."""
     root = tmp_path_factory.mktemp("multinode")
     result = run_chimera("simulate", "--config", TINY, "data.split=train", cwd=root)
     assert result.returncode == 0, result.stderr
