@@ -10,8 +10,8 @@
 #include "models/student_update_graph.h"
 #include "models/train_flops.h"
 #include "trainer/autocast.h"
-#include "trainer/eval/validation.h"
 #include "trainer/cache/cached_teacher_targets.h"
+#include "trainer/eval/validation.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
@@ -45,6 +45,34 @@ std::vector<double> rpe_segment_scales(const std::string& reduction, const data:
   return scales;
 }
 
+// How many leading queries of every sample of `q` are observed frames with their window index
+// (the batch builder's layout: observed first, then alternative views and padding), when that
+// count is the same for every sample; else 0. Host tensors: no device synchronisation.
+int64_t leading_frame_queries(const data::QuerySet& q) {
+  const auto is_frame = q.frame_index.ge(0).logical_and(q.valid);  // (B, Q)
+  const int64_t n = is_frame[0].sum().item<int64_t>();
+  const bool leading =
+      n > 0 && is_frame.narrow(1, 0, n).all().item<bool>() && is_frame.sum().item<int64_t>() == n * is_frame.size(0);
+  return leading ? n : 0;
+}
+
+// The goal tokens of one segment end's queries (B, Q, P, D): its observed frames gathered from
+// `frame_goals` (B, T, P, D), the goal encoder run once over the window, the other queries
+// encoded here. Without frame_goals (or in another layout) every query is encoded here.
+torch::Tensor segment_goal_tokens(models::StudentModel& student, const data::QuerySet& q,
+                                  const torch::Tensor& frame_goals, const torch::Device& device) {
+  const int64_t n_frames = frame_goals.defined() ? leading_frame_queries(q) : 0;
+  if (n_frames == 0) return student->encode_goals(data::normalize_on_device(q.images, device, q.valid));
+  const int64_t batch = frame_goals.size(0), p = frame_goals.size(2), d = frame_goals.size(3);
+  const auto index = q.frame_index.narrow(1, 0, n_frames).to(device, true).view({batch, n_frames, 1, 1});
+  auto tokens = frame_goals.gather(1, index.expand({batch, n_frames, p, d}));
+  const int64_t rest = q.images.size(1) - n_frames;
+  if (rest == 0) return tokens;
+  const auto others = student->encode_goals(
+      data::normalize_on_device(q.images.narrow(1, n_frames, rest), device, q.valid.narrow(1, n_frames, rest)));
+  return torch::cat({tokens, others.to(tokens.dtype())}, 1);
+}
+
 // The progress lines' prefix: "chimera" | "kinaema" | the memory kind ("gru"; "gru-distilled" with λ > 0).
 std::string progress_name(const config::Config& config) {
   const bool distilled = effective_distill_weight(config) > 0;
@@ -67,6 +95,13 @@ std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Con
   return std::make_shared<models::TrainingRollout>(student, device, config.train.bf16);
 }
 
+bool shares_frame_goal_encoding(const data::Batch& batch, int64_t bptt) {
+  if (bptt > 0) return false;
+  int64_t frame_queries = 0;
+  for (const auto& q : batch.queries) frame_queries += leading_frame_queries(q);
+  return frame_queries > batch.length;
+}
+
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
                         const torch::Tensor& targets) {
   const config::Config& config = *ctx.config;
@@ -87,13 +122,26 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   const auto points = detach_points(ends, config.distill.bptt);
   // Before the rollout: no collective inside it.
   const auto rpe_scales = rpe_segment_scales(config.distill.rpe_reduction, batch, *ctx.comm);
+  // Shared goal encoding of the window's frames: each piece but the last reads a detached copy
+  // (float32, so that the pieces' gradients add up unrounded), the last reads the encoding itself,
+  // so that its one backward (the one that all-reduces) also carries the earlier pieces' gradient
+  // through the goal encoder.
+  const bool share_frame_goals = shares_frame_goal_encoding(batch, config.distill.bptt);
+  torch::Tensor frame_goals, frame_goals_copy;  // (B, T, P, D)
   for (size_t p = 0; p < points.size(); ++p) {
     const int64_t piece_end = points[p];
     AutocastGuard autocast(device, config.train.bf16);
     // The memory-independent part of every update of the piece at once (Kinaema: the õ half of
     // its correction layer, one matmul instead of one per step, forward and backward).
-    const auto obs = student->prepare_observations(student->encode_frames(
-        images.narrow(1, piece_start, piece_end - piece_start), odometry.narrow(1, piece_start, piece_end - piece_start)));
+    const auto obs =
+        student->prepare_observations(student->encode_frames(images.narrow(1, piece_start, piece_end - piece_start),
+                                                             odometry.narrow(1, piece_start, piece_end - piece_start)));
+    const bool last = p + 1 == points.size();
+    if (share_frame_goals && !frame_goals.defined()) {
+      frame_goals = student->encode_goals(images);
+      frame_goals_copy = frame_goals.detach().to(torch::kFloat32).requires_grad_();
+    }
+    const torch::Tensor& piece_goals = last ? frame_goals : frame_goals_copy;
     for (int64_t t = piece_start; t < piece_end; ++t) {
       // One recompute node per update (graphed, or train.activation_checkpointing=full): the piece
       // keeps only M_t per step for its backward (models/student_update_graph.h, student_model.cpp).
@@ -104,13 +152,13 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
         // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
         const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));
         const auto pose =
-            student->decode(memory, data::normalize_on_device(q.images, device, q.valid)).to(torch::kFloat32);
+            student->decode_tokens(memory, segment_goal_tokens(student, q, piece_goals, device)).to(torch::kFloat32);
         const auto rpe = rpe_scales[next_end] * models::rpe_loss(pose, target, q.valid.to(device, true));
         auto loss = rpe;
         rpe_sum = rpe_sum + rpe.detach();
         if (distill) {
-          const auto dist = models::distillation_loss(student->distill_memory(memory).to(torch::kFloat32),
-                                                      targets[next_end]);
+          const auto dist =
+              models::distillation_loss(student->distill_memory(memory).to(torch::kFloat32), targets[next_end]);
           loss = loss + ctx.weight * dist;
           dist_sum = dist_sum + dist.detach();
         }
@@ -118,12 +166,16 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
         ++next_end;
       }
     }
-    const bool last = p + 1 == points.size();
     if (pending.defined()) {
       // Only the last backward of the step all-reduces (the others accumulate).
       std::optional<GradReducer::NoSyncGuard> no_sync;
       if (!last && ctx.reducer) no_sync.emplace(*ctx.reducer);
-      pending.backward();
+      if (last && frame_goals_copy.defined() && frame_goals_copy.grad().defined())
+        torch::autograd::backward(
+            {pending, frame_goals},
+            {torch::ones_like(pending), frame_goals_copy.grad().to(frame_goals.dtype(), false, /*copy=*/true)});
+      else
+        pending.backward();
       pending = torch::Tensor();
     }
     memory = memory.detach();
@@ -167,7 +219,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   }
 
   SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps};
-  setup.log_name = progress_name(config);  // Chimera and Kinaema runs side by side read apart
+  setup.log_name = progress_name(config);    // Chimera and Kinaema runs side by side read apart
   setup.log_components = {"rpe", "λ·dist"};  // loss = rpe + λ·dist; the raw L_dist is in the metrics
   TrainingSession session(config, setup, *student, "student");
   if (cached) cached->set_metrics(session.metrics());
@@ -184,14 +236,19 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
   batch_options.observed_queries = config.distill.queries > 0 ? config.distill.queries / 2 : -1;
   batch_options.alt_queries = config.distill.queries > 0 ? config.distill.queries - config.distill.queries / 2 : -1;
   batch_options.random_window = false;  // prefixes from the episode start, as the teacher (and its cache) sees them
-  data::BatchLoader loader(dataset, sampler_options(config, dataset->num_episodes(), session.rank(),
-                                                    session.world_size()),
+  data::BatchLoader loader(dataset,
+                           sampler_options(config, dataset->num_episodes(), session.rank(), session.world_size()),
                            batch_options, loader_options(config), start);
 
   // One batch of look-ahead, so the cache reads the next batch's targets while
   // this step runs. `ahead_state` is where that batch sits in the sampler: it is
   // what a checkpoint stores (the next batch to train on), exactly as without look-ahead.
-  DistillStepContext ctx{student, &config, device, weight, &session.reducer(), &session.communicator(),
+  DistillStepContext ctx{student,
+                         &config,
+                         device,
+                         weight,
+                         &session.reducer(),
+                         &session.communicator(),
                          make_training_rollout(config, student, device)};
   std::optional<data::Batch> ahead;
   data::SamplerState ahead_state = loader.state();

@@ -47,6 +47,12 @@ bool graph_rollout_enabled(const config::Config& config, const torch::Device& de
 std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Config& config,
                                                                const models::StudentModel& student,
                                                                const torch::Device& device);
+// True when distill_step runs the goal encoder once over the window's frames for every end's
+// observed queries instead of once per query: at the paper's density (distill.queries 0) each
+// frame is a query at every later end, so T passes replace Σ e_n, with the same values and
+// gradients. Needs the rollout detached at the segment ends only (`bptt` 0, the default), where
+// every piece ends with a loss, and more observed-frame queries than frames.
+bool shares_frame_goal_encoding(const data::Batch& batch, int64_t bptt);
 // ends: the segment ends e_n; targets: (N, B, S, E) on ctx.device, or undefined when λ = 0.
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
                         const torch::Tensor& targets);

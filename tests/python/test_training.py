@@ -118,11 +118,13 @@ def test_timestep_offsets_odometry_dropout_and_world_scale_are_per_sample_and_ra
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
-def test_distillation_on_two_ranks_equals_one_rank(work, teacher):
-    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}", *EQUIVALENCE]
-    train(work, "distill", *common, "distill.out=runs/d1")
-    train(work, "distill", *common, "distill.out=runs/d2", ranks=2)
-    assert max_abs_diff(work, "runs/d1", "runs/d2") <= 1e-5
+@pytest.mark.parametrize("queries", [4, 0])  # 0: the paper's density, every frame a query (one shared goal encoding)
+def test_distillation_on_two_ranks_equals_one_rank(work, teacher, queries):
+    common = ["train.steps=3", "distill.teacher=live", f"distill.teacher_checkpoint={teacher}",
+              f"distill.queries={queries}", *EQUIVALENCE]
+    train(work, "distill", *common, f"distill.out=runs/d1-q{queries}")
+    train(work, "distill", *common, f"distill.out=runs/d2-q{queries}", ranks=2)
+    assert max_abs_diff(work, f"runs/d1-q{queries}", f"runs/d2-q{queries}") <= 1e-5
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed")
