@@ -59,11 +59,8 @@ Batch BatchBuilder::build(const std::vector<int64_t>& episodes, uint64_t seed, i
   }
   // T depends on the batch seed only, everything per sample on (seed, episode):
   // a global batch split over ranks draws exactly what one rank would draw.
-  const auto& lengths = plan_.lengths();
-  const auto drawable = std::upper_bound(lengths.begin(), lengths.end(), longest_at(batch_index)) - lengths.begin();
-  const int64_t drawn = lengths[rng.uniform_int(0, std::max<int64_t>(drawable, 1) - 1)];
-  const int64_t T = std::min(drawn, min_length);
-  const SegmentDraw segments = plan_.for_length(T);
+  const SegmentDraw segments = plan_.draw(rng, longest_at(batch_index), min_length);
+  const int64_t T = segments.length;
   std::vector<Rng> sample_rng;
   for (int64_t b = 0; b < B; ++b) sample_rng.emplace_back(mix_seed(seed, static_cast<uint64_t>(episodes[b])));
   const double radius = dataset_->alt_radius_m();

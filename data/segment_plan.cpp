@@ -4,6 +4,8 @@
 #include <set>
 #include <stdexcept>
 
+#include "data/rng.h"
+
 namespace chimera::data {
 namespace {
 
@@ -14,13 +16,17 @@ int64_t shortest(int64_t min_len, int64_t segments, int64_t stride) {
 
 }  // namespace
 
+bool SegmentPlan::valid_settings(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride) {
+  return segments > 0 && stride > 0 && min_len > 0 && max_len >= min_len;
+}
+
 bool SegmentPlan::fits(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride) {
   return shortest(min_len, segments, stride) <= max_len;
 }
 
 SegmentPlan::SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride)
     : min_len_(min_len), max_len_(max_len), segments_(segments), stride_(stride) {
-  if (segments <= 0 || stride <= 0 || min_len <= 0 || max_len < min_len) {
+  if (!valid_settings(min_len, max_len, segments, stride)) {
     throw std::invalid_argument("segment plan: need 0 < min_len <= max_len, segments > 0, stride > 0");
   }
   for (int64_t T = shortest(min_len, segments, stride); T <= max_len; T += stride) lengths_.push_back(T);
@@ -30,6 +36,12 @@ SegmentPlan::SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int
                                 std::to_string(stride) + " with at least one stride in each of the " +
                                 std::to_string(segments) + " segments");
   }
+}
+
+SegmentDraw SegmentPlan::draw(Rng& rng, int64_t longest, int64_t available) const {
+  const auto drawable = std::upper_bound(lengths_.begin(), lengths_.end(), longest) - lengths_.begin();
+  const int64_t drawn = lengths_[rng.uniform_int(0, std::max<int64_t>(drawable, 1) - 1)];
+  return for_length(std::min(drawn, available));
 }
 
 SegmentDraw SegmentPlan::for_length(int64_t T) const {

@@ -12,10 +12,13 @@
 // A larger stride puts every end on a coarser grid: fewer ends for the cache to store (about
 // 1 / stride of them), at the cost of drawing T from multiples of the stride only.
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
 namespace chimera::data {
+
+class Rng;
 
 struct SegmentDraw {
   int64_t length = 0;         // T
@@ -24,16 +27,21 @@ struct SegmentDraw {
 
 class SegmentPlan {
  public:
-  // Throws std::invalid_argument, naming the settings, when no T fits.
+  // Throws std::invalid_argument, naming the settings, when they are not valid or no T fits.
   SegmentPlan(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride = 1);
-  // Whether valid settings (0 < min_len <= max_len, segments > 0, stride > 0) leave a T: a
-  // multiple of the stride in [min_len, max_len] with at least one stride per segment.
+  // Whether the settings are ones the plan can judge: 0 < min_len <= max_len, segments > 0, stride > 0.
+  static bool valid_settings(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride);
+  // Whether valid settings leave a T: a multiple of the stride in [min_len, max_len] with at
+  // least one stride per segment.
   static bool fits(int64_t min_len, int64_t max_len, int64_t segments, int64_t stride);
 
   // The sequence lengths T that can be drawn, ascending.
   const std::vector<int64_t>& lengths() const { return lengths_; }
-  // A draw for one batch; `random` is a uniform 64-bit value (e.g. from the step's seed).
-  SegmentDraw draw(uint64_t random) const { return for_length(lengths_[random % lengths_.size()]); }
+  // A batch's draw, one uniform_int from `rng`: T uniform over the lengths up to `longest` (the
+  // length curriculum's cap; the shortest length when none is that short), then clamped to the
+  // `available` frames of the batch's shortest episode.
+  SegmentDraw draw(Rng& rng, int64_t longest = std::numeric_limits<int64_t>::max(),
+                   int64_t available = std::numeric_limits<int64_t>::max()) const;
   // The segment ends of a sequence of T frames (T >= segments; T need not be drawable: a
   // sequence clamped to a short episode keeps the same rule).
   SegmentDraw for_length(int64_t T) const;

@@ -102,9 +102,9 @@ bool shares_frame_goal_encoding(const data::Batch& batch, int64_t bptt) {
   return frame_queries > batch.length;
 }
 
-StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
-                        const torch::Tensor& targets) {
+StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const torch::Tensor& targets) {
   const config::Config& config = *ctx.config;
+  const std::vector<int64_t>& ends = batch.segment_ends;
   const torch::Device device = ctx.device;
   auto& student = ctx.student;
   const bool distill = targets.defined();
@@ -257,7 +257,7 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
     ahead_state = loader.state();
     ahead = loader.next();
     ahead_wait = loader.last_data_wait_seconds();
-    if (teacher) teacher->prefetch(*ahead, ahead->segment_ends);
+    if (teacher) teacher->prefetch(*ahead);
   };
   const auto outcome = session.run(
       [&](int64_t step) {
@@ -268,13 +268,12 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
         }
         const data::Batch batch = std::move(*ahead);
         ahead.reset();
-        const std::vector<int64_t>& ends = batch.segment_ends;
-        const torch::Tensor targets = teacher ? teacher->targets(batch, ends, device) : torch::Tensor();
+        const torch::Tensor targets = teacher ? teacher->targets(batch, device) : torch::Tensor();
         if (step + 1 < session.budget().total_steps) {
           fetch_ahead();  // the next batch's frames (loader threads) and targets (cache thread) load meanwhile
           data_wait += ahead_wait;
         }
-        StepOutput out = distill_step(ctx, batch, ends, targets);
+        StepOutput out = distill_step(ctx, batch, targets);
         out.data_wait_s = data_wait;
         return out;
       },

@@ -53,8 +53,8 @@ std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Con
 // gradients. Needs the rollout detached at the segment ends only (`bptt` 0, the default), where
 // every piece ends with a loss, and more observed-frame queries than frames.
 bool shares_frame_goal_encoding(const data::Batch& batch, int64_t bptt);
-// ends: the segment ends e_n; targets: (N, B, S, E) on ctx.device, or undefined when λ = 0.
-StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const std::vector<int64_t>& ends,
-                        const torch::Tensor& targets);
+// At the batch's segment ends e_n (Batch::segment_ends); targets: (N, B, S, E) on ctx.device, or
+// undefined when λ = 0.
+StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const torch::Tensor& targets);
 
 }  // namespace chimera::trainer

@@ -53,9 +53,9 @@ LiveTeacherTargets::LiveTeacherTargets(models::TeacherModel teacher, const torch
   for (auto& parameter : teacher_->parameters()) parameter.set_requires_grad(false);
 }
 
-torch::Tensor LiveTeacherTargets::targets(const data::Batch& batch, const std::vector<int64_t>& ends,
-                                          const torch::Device& device) {
+torch::Tensor LiveTeacherTargets::targets(const data::Batch& batch, const torch::Device& device) {
   torch::NoGradGuard no_grad;
+  const std::vector<int64_t>& ends = batch.segment_ends;
   AutocastGuard autocast(device, bf16_);
   const int64_t longest = ends.back();
   const auto images = data::normalize_on_device(batch.rgb.narrow(1, 0, longest), device);

@@ -17,13 +17,12 @@ namespace chimera::trainer {
 class TeacherTargets {
  public:
   virtual ~TeacherTargets() = default;
-  // ends: segment ends as frame counts e_1 < ... < e_N (1-based, e_N <= T).
+  // At the batch's segment ends e_1 < ... < e_N (Batch::segment_ends, frame counts):
   // -> (N, B, S, E) float32 on `device`, no grad.
-  virtual torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
-                                const torch::Device& device) = 0;
+  virtual torch::Tensor targets(const data::Batch& batch, const torch::Device& device) = 0;
   // Announces the batch that comes after the current one, so a source that can
   // read ahead (the cache) does it while the current step runs. Default: nothing.
-  virtual void prefetch(const data::Batch& /*next*/, const std::vector<int64_t>& /*ends*/) {}
+  virtual void prefetch(const data::Batch& /*next*/) {}
   // One line about what the source did (e.g. cache reads), printed at the end; "" = nothing.
   virtual std::string summary() const { return ""; }
 };
@@ -40,8 +39,7 @@ class LiveTeacherTargets : public TeacherTargets {
   // A teacher already in memory (benchmarks, tests): moved to `device`, frozen.
   LiveTeacherTargets(models::TeacherModel teacher, const torch::Device& device, bool bf16);
 
-  torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
-                        const torch::Device& device) override;
+  torch::Tensor targets(const data::Batch& batch, const torch::Device& device) override;
 
   models::TeacherModel& teacher() { return teacher_; }
   const std::string& checkpoint_dir() const { return checkpoint_dir_; }

@@ -1,8 +1,13 @@
-// The segment plan shared by the batch builder, the distiller and the cache builder.
+// The segment plan shared by the batch builder, the distiller, the cache builder and the config's
+// validation: the one place its contract is tested (any drawable T, ends as equal as the grid
+// allows, settings that leave no T refused with their keys named).
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
+#include <set>
 
+#include "data/rng.h"
 #include "data/segment_plan.h"
 
 namespace chimera::data {
@@ -55,14 +60,51 @@ TEST(SegmentPlan, EveryDrawIsAmongTheEndsTheCacheStores) {
   const SegmentPlan plan(8, 24, 4, 2);
   EXPECT_EQ(plan.lengths(), (std::vector<int64_t>{8, 10, 12, 14, 16, 18, 20, 22, 24}));
   const auto stored = plan.ends_for_length(64);
-  for (uint64_t random = 0; random < 50; ++random) {
-    const auto draw = plan.draw(random * 7919);
+  Rng rng(3);
+  for (int k = 0; k < 50; ++k) {
+    const auto draw = plan.draw(rng);
     EXPECT_EQ(draw.ends.back(), draw.length);
     EXPECT_TRUE(std::binary_search(plan.lengths().begin(), plan.lengths().end(), draw.length));
     for (int64_t end : draw.ends) EXPECT_TRUE(std::binary_search(stored.begin(), stored.end(), end)) << end;
   }
   // T = 8 gives 2, 4, 6, 8; T = 10 gives 4, 6, 8, 10; ...; together every even number to 24.
   EXPECT_EQ(stored, (std::vector<int64_t>{2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24}));
+}
+
+TEST(SegmentPlan, DrawsEveryLengthUniformlyAndOnlyFromTheSeed) {
+  const SegmentPlan plan(50, 200, 4);
+  Rng rng(11), again(11);
+  std::vector<int64_t> counts(201, 0);
+  for (int k = 0; k < 15100; ++k) {
+    const auto draw = plan.draw(rng);
+    ASSERT_GE(draw.length, 50);
+    ASSERT_LE(draw.length, 200);
+    EXPECT_EQ(draw.ends, plan.for_length(draw.length).ends);
+    ++counts[draw.length];
+    EXPECT_EQ(plan.draw(again).length, draw.length);  // the same seed, the same draws
+  }
+  // Any integer T in [50, 200], about 100 times each (a loose bound: 6 standard deviations).
+  for (int64_t T = 50; T <= 200; ++T) {
+    EXPECT_GT(counts[T], 40) << T;
+    EXPECT_LT(counts[T], 160) << T;
+  }
+}
+
+// The length curriculum's cap and a batch's short episode limit the draw, not the rule.
+TEST(SegmentPlan, ADrawKeepsUnderTheCapAndWithinTheShortestEpisode) {
+  const SegmentPlan plan(8, 24, 4, 2);
+  Rng rng(5);
+  std::set<int64_t> capped;
+  for (int k = 0; k < 200; ++k) capped.insert(plan.draw(rng, /*longest=*/13).length);
+  EXPECT_EQ(capped, (std::set<int64_t>{8, 10, 12}));
+  for (int k = 0; k < 20; ++k) EXPECT_EQ(plan.draw(rng, /*longest=*/3).length, 8);  // below every length: the shortest
+  std::set<int64_t> clamped;
+  for (int k = 0; k < 200; ++k) {
+    const auto draw = plan.draw(rng, /*longest=*/24, /*available=*/11);
+    EXPECT_EQ(draw.ends, plan.for_length(draw.length).ends);
+    clamped.insert(draw.length);
+  }
+  EXPECT_EQ(clamped, (std::set<int64_t>{8, 10, 11}));  // 12 and longer are clamped to the 11 frames
 }
 
 TEST(SegmentPlan, ShortEpisodesOnlyGetTheEndsTheyCanHold) {
@@ -80,6 +122,27 @@ TEST(SegmentPlan, RefusesSettingsThatLeaveNoLength) {
   EXPECT_FALSE(SegmentPlan::fits(8, 12, 4, 5));
   EXPECT_TRUE(SegmentPlan::fits(8, 20, 4, 5));
   EXPECT_TRUE(SegmentPlan::fits(50, 200, 4, 1));
+  EXPECT_TRUE(SegmentPlan::fits(4, 8, 6, 1));  // more segments than min_len: T starts at 6
+  // The refusal names the settings (the config's keys) it came from.
+  try {
+    SegmentPlan(8, 12, 4, 5);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    for (const char* key : {"distill.min_len=8", "distill.max_len=12", "cache.stride=5", "4 segments"})
+      EXPECT_NE(what.find(key), std::string::npos) << key << " in " << what;
+  }
+}
+
+// Settings the plan cannot judge are refused before any length is looked for; the config
+// reports those with its own checks (trainer/config/config.cpp).
+TEST(SegmentPlan, RefusesSettingsItCannotJudge) {
+  EXPECT_TRUE(SegmentPlan::valid_settings(8, 8, 1, 1));
+  for (const auto& [min_len, max_len, segments, stride] :
+       std::vector<std::array<int64_t, 4>>{{0, 8, 1, 1}, {8, 7, 1, 1}, {8, 8, 0, 1}, {8, 8, 1, 0}}) {
+    EXPECT_FALSE(SegmentPlan::valid_settings(min_len, max_len, segments, stride));
+    EXPECT_THROW(SegmentPlan(min_len, max_len, segments, stride), std::invalid_argument);
+  }
 }
 
 }  // namespace

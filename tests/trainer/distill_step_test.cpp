@@ -27,7 +27,7 @@ double rpe_of_one_step(const std::string& reduction) {
   launch::LocalCommunicator comm;
   DistillStepContext ctx{student, &config, torch::kCPU, 0.0, nullptr, &comm, nullptr};
   const auto batch = batch_with_padding(6, config.data.image_size);
-  return distill_step(ctx, batch, batch.segment_ends, torch::Tensor()).components.at("rpe").item<double>();
+  return distill_step(ctx, batch, torch::Tensor()).components.at("rpe").item<double>();
 }
 
 TEST(DistillStep, RpeSumIsEachSamplesSumOverItsQueriesAveragedOverTheBatch) {
@@ -74,7 +74,7 @@ StepResult step_and_grads(const data::Batch& batch, double weight) {
     const auto slots = student->distill_memory(student->init_memory(2));
     targets = torch::randn({2, 2, slots.size(1), slots.size(2)});
   }
-  StepResult out{distill_step(ctx, batch, batch.segment_ends, targets).loss.item<double>(), {}};
+  StepResult out{distill_step(ctx, batch, targets).loss.item<double>(), {}};
   for (const auto& p : student->parameters())
     out.grads.push_back(p.grad().defined() ? p.grad().clone() : torch::Tensor());
   return out;

@@ -159,16 +159,16 @@ void bench_cache(const BenchArgs& args, Report& report) {
     for (const std::string mode : {"none", "cache", "live"}) {
       trainer::DistillStepContext ctx{student, &config, device, mode == "none" ? 0.0 : config.distill.weight,
                                       nullptr, comm.get(), rollout};
-      if (mode == "cache") cached.prefetch(batch, draw.ends);
+      if (mode == "cache") cached.prefetch(batch);
       const auto samples = time_ms(args, device, [&] {
         torch::Tensor targets;
         if (mode == "cache") {
-          targets = cached.targets(batch, draw.ends, device);
-          cached.prefetch(batch, draw.ends);  // the next step's rows, read while this step runs
+          targets = cached.targets(batch, device);
+          cached.prefetch(batch);  // the next step's rows, read while this step runs
         } else if (mode == "live") {
-          targets = live.targets(batch, draw.ends, device);
+          targets = live.targets(batch, device);
         }
-        trainer::distill_step(ctx, batch, draw.ends, targets);
+        trainer::distill_step(ctx, batch, targets);
         student->zero_grad();
       });
       const double ms = median(samples);

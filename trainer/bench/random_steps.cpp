@@ -64,7 +64,7 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   const auto rollout = trainer::make_training_rollout(config, student, device);
   return [=](trainer::GradReducer* reducer) {
     trainer::DistillStepContext ctx{student, cfg, device, cfg->distill.weight, reducer, comm.get(), rollout};
-    return trainer::distill_step(ctx, *batch, ends, targets).loss;
+    return trainer::distill_step(ctx, *batch, targets).loss;
   };
 }
 

@@ -54,15 +54,12 @@ CachedTeacherTargets::CachedTeacherTargets(const config::Config& config, data::E
   }
 }
 
-void CachedTeacherTargets::prefetch(const data::Batch& next, const std::vector<int64_t>& ends) {
-  prefetcher_->request(next.episodes, ends);
-}
+void CachedTeacherTargets::prefetch(const data::Batch& next) { prefetcher_->request(next.episodes, next.segment_ends); }
 
-torch::Tensor CachedTeacherTargets::targets(const data::Batch& batch, const std::vector<int64_t>& ends,
-                                            const torch::Device& device) {
+torch::Tensor CachedTeacherTargets::targets(const data::Batch& batch, const torch::Device& device) {
   torch::Tensor out;
   try {
-    out = prefetcher_->take(batch.episodes, ends);
+    out = prefetcher_->take(batch.episodes, batch.segment_ends);
   } catch (const CacheError&) {
     if (metrics_) metrics_->on_cache_lookup(0, 1);
     throw;

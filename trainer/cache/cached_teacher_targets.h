@@ -31,9 +31,8 @@ class CachedTeacherTargets : public TeacherTargets {
   // Opens `dir` without any identity check (benchmarks, tests).
   explicit CachedTeacherTargets(const std::filesystem::path& dir);
 
-  torch::Tensor targets(const data::Batch& batch, const std::vector<int64_t>& ends,
-                        const torch::Device& device) override;
-  void prefetch(const data::Batch& next, const std::vector<int64_t>& ends) override;
+  torch::Tensor targets(const data::Batch& batch, const torch::Device& device) override;
+  void prefetch(const data::Batch& next) override;
   std::string summary() const override;
 
   // chimera_cache_targets_total{result=hit|miss} go there (may be null).

@@ -415,11 +415,10 @@ void Config::validate() const {
                                 "must be < train.epochs", optim.warmup_epochs);
   // The segment plan (data/segment_plan.h) decides which settings leave a sequence length (the
   // other checks above report settings it cannot judge).
-  const bool plan_inputs_valid = cache.stride > 0 && distill.segments > 0 && distill.min_len > 0 &&
-                                 distill.max_len >= distill.min_len;
+  const bool judged =
+      data::SegmentPlan::valid_settings(distill.min_len, distill.max_len, distill.segments, cache.stride);
   root.section("cache").require(
-      !plan_inputs_valid || data::SegmentPlan::fits(distill.min_len, distill.max_len, distill.segments, cache.stride),
-      "stride",
+      !judged || data::SegmentPlan::fits(distill.min_len, distill.max_len, distill.segments, cache.stride), "stride",
       "leaves no sequence length in [distill.min_len, distill.max_len] that is a multiple of it with at least one "
       "stride per segment (distill.segments)",
       cache.stride);
