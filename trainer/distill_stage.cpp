@@ -15,6 +15,7 @@
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
+#include "trainer/runtime.h"
 #include "trainer/sample_rng.h"
 #include "trainer/teacher_targets.h"
 #include "trainer/training_session.h"
@@ -49,6 +50,7 @@ std::vector<double> rpe_segment_scales(const std::string& reduction, const data:
 // (the batch builder's layout: observed first, then alternative views and padding), when that
 // count is the same for every sample; else 0. Host tensors: no device synchronisation.
 int64_t leading_frame_queries(const data::QuerySet& q) {
+  if (!q.frame_index.defined()) return 0;
   const auto is_frame = q.frame_index.ge(0).logical_and(q.valid);  // (B, Q)
   const int64_t n = is_frame[0].sum().item<int64_t>();
   const bool leading =

@@ -149,6 +149,12 @@ def test_student_train():
                                             "frames_per_s", "mfu", "peak_mem_bytes", "loss"})
     # T = 6 is the whole sequence (the paper's T), cut into 4 segments ending at 2, 3, 5, 6
     assert r["T"] == 6 and r["segments"] == 4 and r["steps"] == 6 and r["queries_per_segment"] == 2
+    assert r["queries_per_sequence"] == 8
+    # The paper's density: at each end every frame so far and as many alternative views,
+    # 2 x (2 + 3 + 5 + 6) = 32 queries, the frames sharing one goal encoding.
+    (paper,) = bench("student-train", "--batch-sizes", "2", "--lengths", "6", "--queries", "0")
+    assert paper["queries_per_segment"] == 0 and paper["queries_per_sequence"] == 32
+    assert paper["flops_per_step"] > r["flops_per_step"] and paper["loss"] > 0
 
 
 def names_cut_to(summary_name, names, longest=80):

@@ -2,7 +2,8 @@
 // function `chimera distill` runs (trainer::distill_step, trainer/distill_stage.h): a sequence
 // of T frames (--lengths, default 200: the paper's longest T) in N = distill.segments segments
 // as `chimera distill` cuts it (data/segment_plan.h), batch --batch-sizes
-// (default train.batch_size = 32), --queries query images per segment end (default 16),
+// (default train.batch_size = 32), --queries query images per segment end (default 16; 0: the
+// paper's density, every frame up to the end and as many alternative views, as distill.queries 0),
 // λ = distill.weight; the bottleneck targets B̃ are precomputed, as the teacher-target cache
 // supplies them (random tensors of the right shape: this is about time). The synthetic batch is
 // already on the device (host->device copies are excluded, as in bench/reference; the loader's
@@ -17,6 +18,7 @@
 // with train.recompute_chunk in every record; FLOPs count the model, not the recompute.
 #include <torch/torch.h>
 
+#include "data/segment_plan.h"
 #include "models/model_stats.h"
 #include "models/train_flops.h"
 #include "trainer/bench/bench_util.h"
@@ -48,13 +50,19 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      const double flops = models::student_train_flops(o, total, n, q) * static_cast<double>(b);
+      // Linear in the queries: the step without them plus each query's share (per-query encodings
+      // counted, as a model without the shared frame encoding runs them).
+      const int64_t queries = student_step_queries(data::SegmentPlan(t, t, n).for_length(t).ends, q);
+      const double no_queries = models::student_train_flops(o, total, n, 0);
+      const double per_query = (models::student_train_flops(o, total, n, 1) - no_queries) / static_cast<double>(n);
+      const double flops = (no_queries + per_query * static_cast<double>(queries)) * static_cast<double>(b);
       auto& record = add_record(report, "student-train", args, device)
                          .set("batch", b)
                          .set("T", t)
                          .set("segments", n)
                          .set("steps", total)
                          .set("queries_per_segment", q)
+                         .set("queries_per_sequence", queries)
                          .set("bptt", bptt)
                          .set("image_size", side)
                          .set("params", models::count_parameters(*student))
@@ -63,8 +71,8 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
                          .set("graph_rollout", trainer::graph_rollout_enabled(args.config, device));
       const double sec = 1e-3 * set_step_throughput(record, samples, b, flops, args);
       record.set("frames_per_s", sec > 0 ? static_cast<double>(b * total) / sec : 0.0)
-          .set("sdpa_kernel_memory", sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots,
-                                                     o.memory.dim / o.memory.heads))
+          .set("sdpa_kernel_memory",
+               sdpa_kernel_for(device, bf16, b, o.memory.heads, o.memory.slots, o.memory.dim / o.memory.heads))
           .set("peak_mem_bytes", peak_memory_bytes(device))
           .set("loss", loss.item<double>());
       if (!args.profile.empty()) {

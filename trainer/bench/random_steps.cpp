@@ -33,8 +33,8 @@ std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher,
 
 std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::StudentModel student,
                                                                         const config::Config& config,
-                                                                        const c10::Device& device, int64_t b,
-                                                                        int64_t t, int64_t queries) {
+                                                                        const c10::Device& device, int64_t b, int64_t t,
+                                                                        int64_t queries) {
   const auto& o = student->options;
   const int64_t side = o.obs.vit.image_size, n = config.distill.segments, total = t;
   const auto ends = data::SegmentPlan(t, t, n).for_length(t).ends;
@@ -45,12 +45,17 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   batch->rgb = torch::randint(0, 256, {b, total, side, side, 3}, u8);
   batch->odometry = torch::randn({b, total, 7}, f);
   for (int64_t end : ends) {
+    const int64_t frames = queries > 0 ? 0 : end, q = queries > 0 ? queries : 2 * end;
     data::QuerySet qs;
     qs.step = end - 1;
-    qs.images = torch::randint(0, 256, {b, queries, side, side, 3}, u8);
-    qs.translation = torch::randn({b, queries, 3}, f);
-    qs.rotation = torch::randn({b, queries, 3, 3}, f);
-    qs.valid = torch::ones({b, queries}, torch::kBool);  // on the host, as the loader gives it
+    qs.images =
+        torch::cat({batch->rgb.narrow(1, 0, frames), torch::randint(0, 256, {b, q - frames, side, side, 3}, u8)}, 1);
+    qs.translation = torch::randn({b, q, 3}, f);
+    qs.rotation = torch::randn({b, q, 3, 3}, f);
+    // On the host, as the loader gives them.
+    qs.valid = torch::ones({b, q}, torch::kBool);
+    qs.frame_index = torch::cat({torch::arange(frames).expand({b, frames}), torch::full({b, q - frames}, -1L)}, 1);
+    qs.is_alt = qs.frame_index.lt(0);
     batch->queries.push_back(qs);
   }
   batch->segment_ends = ends;
@@ -66,6 +71,12 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
     trainer::DistillStepContext ctx{student, cfg, device, cfg->distill.weight, reducer, comm.get(), rollout};
     return trainer::distill_step(ctx, *batch, targets).loss;
   };
+}
+
+int64_t student_step_queries(const std::vector<int64_t>& ends, int64_t queries) {
+  int64_t total = 0;
+  for (int64_t end : ends) total += queries > 0 ? queries : 2 * end;
+  return total;
 }
 
 data::Batch synthetic_batch(int64_t B, int64_t T, const std::vector<int64_t>& ends, int64_t S, int64_t Q) {

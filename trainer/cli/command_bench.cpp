@@ -19,8 +19,8 @@
 #include <string>
 #include <vector>
 
-#include "trainer/bench/bench_cache.h"
 #include "launch/world.h"
+#include "trainer/bench/bench_cache.h"
 #include "trainer/bench/bench_report.h"
 #include "trainer/cli/command.h"
 
@@ -102,6 +102,10 @@ void add_bench_command(CommandSet& commands) {
         if (bench_args.reference && name != "student-step" && name != "teacher-train" && name != "student-train") {
           throw std::invalid_argument("bench --reference: only for student-step, teacher-train and student-train");
         }
+        if (bench_args.queries == 0 && (name != "student-train" || bench_args.reference)) {
+          throw std::invalid_argument(
+              "bench --queries 0 (the paper's density): only for student-train, without --reference");
+        }
         bench::Report report;
         // A case that fails part-way (out of memory at the largest size, say) still prints what
         // it measured before the error ends the command.
@@ -135,7 +139,9 @@ void add_bench_command(CommandSet& commands) {
       ->check(CLI::IsMember({"cpu", "cuda"}));
   sub->add_option("--batch-sizes", batch_sizes, "batch sizes to measure, e.g. 1,32 (default: per case)");
   sub->add_option("--lengths", lengths, "sequence lengths T, e.g. 100,200,400 (default: per case)");
-  sub->add_option("--queries", knobs.queries, "query images per sequence / per segment")->check(CLI::PositiveNumber);
+  sub->add_option("--queries", knobs.queries,
+                  "query images per sequence / per segment (student-train: 0 = the paper's density)")
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--bandwidth", knobs.bandwidth, "memory bandwidth in bytes/s for the weight-bandwidth limit")
       ->check(CLI::PositiveNumber);
   sub->add_option("--peak-flops", knobs.peak_flops, "peak FLOP/s for MFU (bf16 dense)")->check(CLI::PositiveNumber);
@@ -146,9 +152,10 @@ void add_bench_command(CommandSet& commands) {
   sub->add_flag("--fp32-weights", fp32_weights,
                 "student-step / scaling: the graphed step on the fp32 master weights under autocast "
                 "(default on CUDA: a bf16 copy of the weights)");
-  sub->add_option("--profile", knobs.profile,
-                  "student-step / teacher-train / student-train: one more step under the Kineto profiler; its Chrome trace goes "
-                  "to this folder and a summary (GPU busy fraction, top kernels) into the record");
+  sub->add_option(
+      "--profile", knobs.profile,
+      "student-step / teacher-train / student-train: one more step under the Kineto profiler; its Chrome trace goes "
+      "to this folder and a summary (GPU busy fraction, top kernels) into the record");
   sub->add_flag("--reference", knobs.reference,
                 "also time bench/reference (PyTorch eager, same sizes) and report our/their ratio");
   sub->add_flag("--compile-reference", knobs.compile_reference,
