@@ -37,13 +37,6 @@ GradReducerOptions GradReducerOptions::from_config(const config::DistributedConf
   return options;
 }
 
-launch::CommunicatorOptions communicator_options(const config::DistributedConfig& config) {
-  launch::CommunicatorOptions options;
-  options.backend = config.backend;
-  options.timeout_s = config.timeout_s;
-  return options;
-}
-
 struct GradReducer::State {
   launch::CommunicatorPtr comm;
   std::vector<std::string> names;

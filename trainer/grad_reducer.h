@@ -48,9 +48,6 @@ struct GradReducerOptions {
   static GradReducerOptions from_config(const config::DistributedConfig& config);
 };
 
-// launch::CommunicatorOptions from distributed.* (backend, timeout_s).
-launch::CommunicatorOptions communicator_options(const config::DistributedConfig& config);
-
 struct GradReducerStats {
   int64_t step = -1;                 // the finalize() these numbers belong to (0-based)
   double exposed_ms = 0;             // all-reduce time not hidden behind backward (see stats())

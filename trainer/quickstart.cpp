@@ -11,7 +11,7 @@
 #include "trainer/eval/report_markdown.h"
 #include "trainer/simulate_stage.h"
 #include "trainer/teacher_stage.h"
-#include "trainer/training_session.h"
+#include "trainer/runtime.h"
 
 namespace chimera::trainer {
 namespace {

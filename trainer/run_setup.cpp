@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "launch/rank_zero.h"
+#include "trainer/training_session.h"
 
 namespace chimera::trainer {
 

@@ -10,9 +10,10 @@
 #include "data/episode_dataset.h"
 #include "checkpoints/save_request.h"
 #include "trainer/config/config.h"
-#include "trainer/training_session.h"
 
 namespace chimera::trainer {
+
+class TrainingSession;
 
 // Creates `run_dir`; rank 0 writes <run_dir>/config.yaml and, if `print`, prints it.
 void prepare_run_dir(const config::Config& config, const std::filesystem::path& run_dir, bool print);

@@ -17,7 +17,7 @@
 // during the next step (HostReadback), for the progress line and Prometheus metrics; checkpoint
 // every `checkpoint.every_steps`, at the end, and when any rank got SIGTERM /
 // SIGUSR1 or `train.max_minutes` ran out — then run() returns kStopped and the
-// CLI exits with kRequeueExitCode so a SLURM script requeues the job. With a validation
+// CLI exits with kRequeueExitCode (trainer/runtime.h) so a SLURM script requeues the job. With a validation
 // (set_validation, validation.every_steps > 0): the held-out curve in RUN/validation.jsonl every
 // that many steps and at the end, and with validation.patience a checkpointed, finished stop at its
 // plateau (trainer/validation_curve.h), which a rerun with checkpoint.resume=auto keeps.
@@ -55,24 +55,6 @@ namespace chimera::trainer {
 
 class FusedAdamW;
 class GradReducer;
-
-// Exit code of a run that stopped early with a checkpoint (EX_TEMPFAIL): the
-// SLURM scripts requeue on it and the next run resumes with checkpoint.resume=auto.
-inline constexpr int kRequeueExitCode = 75;
-
-// Initializes the world (once) and returns this rank's device for train.device
-// (auto: its GPU when CUDA sees one, else CPU); selects train.attention_kernel's SDPA kernels.
-// Models go there before the session.
-torch::Device training_device(const config::TrainConfig& train);
-// "NVIDIA H100 80GB HBM3" on CUDA, "cpu (N threads)" on CPU: what results and benchmarks record.
-std::string device_name(const torch::Device& device);
-
-// This rank's Monitor for `stage` (teacher|distill|pretrain|cache|eval), or null when
-// monitoring.enabled is off; rank 0 lists every rank's endpoint, gathered over `comm`, in
-// monitoring.sd_file. Collective: every rank of `comm` calls it. End a clean run with
-// Monitor::end_run, which takes the targets down again.
-std::unique_ptr<monitoring::Monitor> start_monitor(const config::Config& config, launch::Communicator& comm,
-                                                   const std::string& stage, int64_t checkpoint_every_steps = 0);
 
 // What a stage's step computed on this rank (all scalars detached).
 struct StepOutput {

@@ -10,9 +10,9 @@
 #include <thread>
 
 #include "launch/world.h"
+#include "tests/trainer/reference_grad_sync.h"
 #include "trainer/grad_buckets.h"
 #include "trainer/grad_reducer.h"
-#include "trainer/grad_sync.h"
 
 namespace chimera::trainer {
 namespace {

@@ -36,7 +36,7 @@
 #include "trainer/cache/prefix_targets.h"
 #include "trainer/cache/shard_writer.h"
 #include "trainer/distill_stage.h"
-#include "trainer/grad_reducer.h"
+#include "trainer/runtime.h"
 #include "trainer/model_factory.h"
 #include "trainer/teacher_targets.h"
 

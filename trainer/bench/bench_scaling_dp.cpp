@@ -24,6 +24,7 @@
 #include "trainer/bench/bench_util.h"
 #include "trainer/bench/random_steps.h"
 #include "trainer/grad_reducer.h"
+#include "trainer/runtime.h"
 #include "trainer/model_factory.h"
 #include "trainer/optimizer.h"
 

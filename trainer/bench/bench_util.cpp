@@ -28,7 +28,7 @@
 #include "launch/local_communicator.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/optimizer.h"
-#include "trainer/training_session.h"
+#include "trainer/runtime.h"
 
 extern char** environ;
 

@@ -26,10 +26,9 @@
 #include "trainer/cache/chunk_file.h"
 #include "trainer/cache/prefix_targets.h"
 #include "trainer/cache/shard_writer.h"
-#include "trainer/grad_reducer.h"
 #include "trainer/run_setup.h"
 #include "trainer/teacher_targets.h"
-#include "trainer/training_session.h"
+#include "trainer/runtime.h"
 
 namespace chimera::trainer::cache {
 namespace {

@@ -22,11 +22,10 @@
 #include "trainer/eval/model_names.h"
 #include "trainer/eval/predictions_h5.h"
 #include "trainer/eval/report.h"
-#include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
 #include "trainer/teacher_targets.h"
-#include "trainer/training_session.h"
+#include "trainer/runtime.h"
 
 namespace chimera::trainer {
 namespace {
