@@ -95,13 +95,17 @@ double history_transformer_flops(const HistoryTransformerOptions& o, int64_t fra
          d(o.layers) * transformer_block_flops(o.dim, tokens, o.mlp_ratio);
 }
 
-double pose_decoder_flops(const PoseDecoderOptions& o, int64_t memory_tokens, int64_t queries) {
+double pose_decoder_query_flops(const PoseDecoderOptions& o, int64_t memory_tokens) {
   const int64_t p = o.goal_encoder.num_patches(), dm = o.dim;
   const int64_t keys = memory_tokens * (o.memory_dim / dm);
-  const double per_query = vit_flops(o.goal_encoder) + linear(p, dm, dm) + attn_core(p, keys, dm) +
-                           linear(p, dm, dm) + d(o.blocks) * transformer_block_flops(dm, 1 + p, o.mlp_ratio) +
-                           linear(1, dm, o.head_hidden) + linear(1, o.head_hidden, o.out_dim);
-  return linear(keys, dm, 2 * dm) + d(queries) * per_query;
+  return vit_flops(o.goal_encoder) + linear(p, dm, dm) + attn_core(p, keys, dm) + linear(p, dm, dm) +
+         d(o.blocks) * transformer_block_flops(dm, 1 + p, o.mlp_ratio) + linear(1, dm, o.head_hidden) +
+         linear(1, o.head_hidden, o.out_dim);
+}
+
+double pose_decoder_flops(const PoseDecoderOptions& o, int64_t memory_tokens, int64_t queries) {
+  const int64_t keys = memory_tokens * (o.memory_dim / o.dim);
+  return linear(keys, o.dim, 2 * o.dim) + d(queries) * pose_decoder_query_flops(o, memory_tokens);
 }
 
 double mim_head_flops(const MimHeadOptions& o, int64_t patches, int64_t memory_tokens, int64_t queries) {

@@ -43,8 +43,11 @@ double student_memory_readout_flops(const StudentMemoryOptions& options);
 // One forward of the (LB)HT over a prefix of T frames (observation encoding excluded).
 double history_transformer_flops(const HistoryTransformerOptions& options, int64_t frames);
 // `queries` goal images decoded from one memory of `memory_tokens` tokens of width memory_dim
-// (goal encoder included; the memory's key/value projection counted once).
+// (goal encoder included; the memory's key/value projection counted once):
+// pose_decoder_flops(q) = pose_decoder_flops(0) + q * pose_decoder_query_flops.
 double pose_decoder_flops(const PoseDecoderOptions& options, int64_t memory_tokens, int64_t queries = 1);
+// One goal image's share of pose_decoder_flops (its encoding, cross-attention, blocks and head).
+double pose_decoder_query_flops(const PoseDecoderOptions& options, int64_t memory_tokens);
 // MIM head for `queries` goal images (goal encoder excluded).
 double mim_head_flops(const MimHeadOptions& options, int64_t patches, int64_t memory_tokens, int64_t queries = 1);
 

@@ -16,13 +16,15 @@ double teacher_train_flops(const TeacherModelOptions& o, int64_t frames, int64_t
 
 double student_train_flops(const StudentModelOptions& o, int64_t frames, int64_t segments, int64_t queries) {
   const double per_frame = observation_encoder_flops(o.obs) + student_memory_update_flops(o.memory);
-  const double per_segment =
-      student_memory_readout_flops(o.memory) + pose_decoder_flops(o.decoder, o.memory.slots, queries);
-  return 3.0 * (static_cast<double>(frames) * per_frame + static_cast<double>(segments) * per_segment);
+  const double per_segment = student_memory_readout_flops(o.memory) + pose_decoder_flops(o.decoder, o.memory.slots, 0);
+  const double per_query = pose_decoder_query_flops(o.decoder, o.memory.slots);
+  return 3.0 * (static_cast<double>(frames) * per_frame + static_cast<double>(segments) * per_segment +
+                static_cast<double>(queries) * per_query);
 }
 
 double encoder_pretrain_flops(const ViTOptions& vit) {
-  const double head = 2.0 * static_cast<double>(vit.num_patches() * vit.embed_dim * vit.patch_size * vit.patch_size * 3);
+  const double head =
+      2.0 * static_cast<double>(vit.num_patches() * vit.embed_dim * vit.patch_size * vit.patch_size * 3);
   return 3.0 * (vit_flops(vit) + head);
 }
 

@@ -2,7 +2,9 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <iostream>
+#include <vector>
 
 #include "data/image_norm.h"
 #include "launch/world.h"
@@ -58,12 +60,26 @@ int64_t leading_frame_queries(const data::QuerySet& q) {
   return leading ? n : 0;
 }
 
-// The goal tokens of one segment end's queries (B, Q, P, D): its observed frames gathered from
-// `frame_goals` (B, T, P, D), the goal encoder run once over the window, the other queries
-// encoded here. Without frame_goals (or in another layout) every query is encoded here.
-torch::Tensor segment_goal_tokens(models::StudentModel& student, const data::QuerySet& q,
+// leading_frame_queries of each segment end, in order.
+std::vector<int64_t> frame_queries_per_end(const data::Batch& batch) {
+  std::vector<int64_t> counts;
+  for (const auto& q : batch.queries) counts.push_back(leading_frame_queries(q));
+  return counts;
+}
+
+// Whether one goal encoding of the window's frames pays off (more frame queries than frames) and
+// can serve every piece (the rollout detached at the segment ends only).
+bool frame_goals_pay_off(const std::vector<int64_t>& frame_queries, int64_t frames, int64_t bptt) {
+  int64_t total = 0;
+  for (int64_t n : frame_queries) total += n;
+  return bptt <= 0 && total > frames;
+}
+
+// The goal tokens of one segment end's queries (B, Q, P, D): its `n_frames` leading observed
+// frames gathered from `frame_goals` (B, T, P, D), the goal encoder run once over the window, the
+// other queries encoded here. With n_frames 0 every query is encoded here.
+torch::Tensor segment_goal_tokens(models::StudentModel& student, const data::QuerySet& q, int64_t n_frames,
                                   const torch::Tensor& frame_goals, const torch::Device& device) {
-  const int64_t n_frames = frame_goals.defined() ? leading_frame_queries(q) : 0;
   if (n_frames == 0) return student->encode_goals(data::normalize_on_device(q.images, device, q.valid));
   const int64_t batch = frame_goals.size(0), p = frame_goals.size(2), d = frame_goals.size(3);
   const auto index = q.frame_index.narrow(1, 0, n_frames).to(device, true).view({batch, n_frames, 1, 1});
@@ -98,10 +114,7 @@ std::shared_ptr<models::TrainingRollout> make_training_rollout(const config::Con
 }
 
 bool shares_frame_goal_encoding(const data::Batch& batch, int64_t bptt) {
-  if (bptt > 0) return false;
-  int64_t frame_queries = 0;
-  for (const auto& q : batch.queries) frame_queries += leading_frame_queries(q);
-  return frame_queries > batch.length;
+  return frame_goals_pay_off(frame_queries_per_end(batch), batch.length, bptt);
 }
 
 StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const torch::Tensor& targets) {
@@ -128,7 +141,9 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   // (float32, so that the pieces' gradients add up unrounded), the last reads the encoding itself,
   // so that its one backward (the one that all-reduces) also carries the earlier pieces' gradient
   // through the goal encoder.
-  const bool share_frame_goals = shares_frame_goal_encoding(batch, config.distill.bptt);
+  auto frame_queries = frame_queries_per_end(batch);
+  const bool share_frame_goals = frame_goals_pay_off(frame_queries, batch.length, config.distill.bptt);
+  if (!share_frame_goals) std::fill(frame_queries.begin(), frame_queries.end(), 0);
   torch::Tensor frame_goals, frame_goals_copy;  // (B, T, P, D)
   for (size_t p = 0; p < points.size(); ++p) {
     const int64_t piece_end = points[p];
@@ -154,7 +169,9 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
         // Packed on the device from the loader's pinned tensors (a host-made tensor would be pageable).
         const auto target = models::pack_pose12(q.translation.to(device, true), q.rotation.to(device, true));
         const auto pose =
-            student->decode_tokens(memory, segment_goal_tokens(student, q, piece_goals, device)).to(torch::kFloat32);
+            student
+                ->decode_tokens(memory, segment_goal_tokens(student, q, frame_queries[next_end], piece_goals, device))
+                .to(torch::kFloat32);
         const auto rpe = rpe_scales[next_end] * models::rpe_loss(pose, target, q.valid.to(device, true));
         auto loss = rpe;
         rpe_sum = rpe_sum + rpe.detach();
@@ -193,9 +210,10 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
   }
   out.sequences = batch_size;
   out.frames = batch_size * batch.length;
+  int64_t queries = 0;  // every end's query slots (at the paper's density each end asks its own number)
+  for (const auto& q : batch.queries) queries += q.images.size(1);
   out.flops = static_cast<double>(batch_size) *
-              models::student_train_flops(student->options, batch.length, static_cast<int64_t>(ends.size()),
-                                          batch.queries.empty() ? 0 : batch.queries.front().images.size(1));
+              models::student_train_flops(student->options, batch.length, static_cast<int64_t>(ends.size()), queries);
   return out;
 }
 

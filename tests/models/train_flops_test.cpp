@@ -32,7 +32,7 @@ TEST(TrainFlops, StudentSequenceIsThreeTimesItsForwardAtEveryLength) {
       }
     });
     EXPECT_GT(forward, 0);
-    EXPECT_DOUBLE_EQ(student_train_flops(student->options, frames, 2, queries), 3 * forward) << "T = " << frames;
+    EXPECT_DOUBLE_EQ(student_train_flops(student->options, frames, 2, 2 * queries), 3 * forward) << "T = " << frames;
   }
 }
 

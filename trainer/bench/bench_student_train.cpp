@@ -12,7 +12,8 @@
 // optimizer step (timed); the ATen ops of one more step, untimed, are counted with the session's
 // optimizer part added (CountedStep, bench_util.h).
 //
-// FLOPs per sequence: T * (observation_encoder + kinaema_update) + N * pose_decoder(S, Q),
+// FLOPs per sequence: T * (observation_encoder + kinaema_update) + N * (readout + the decoder's memory
+// projection) + every end's queries * pose_decoder_query (models/train_flops.h),
 // training = 3 x forward. MFU against --peak-flops.
 // Activation checkpointing: train.activation_checkpointing (--activation-checkpointing), reported
 // with train.recompute_chunk in every record; FLOPs count the model, not the recompute.
@@ -50,12 +51,8 @@ void measure(const BenchArgs& args, const torch::Device& device, Report& report)
       };
       reset_peak_memory(device);
       const auto samples = time_ms(args, device, step);
-      // Linear in the queries: the step without them plus each query's share (per-query encodings
-      // counted, as a model without the shared frame encoding runs them).
       const int64_t queries = student_step_queries(data::SegmentPlan(t, t, n).for_length(t).ends, q);
-      const double no_queries = models::student_train_flops(o, total, n, 0);
-      const double per_query = (models::student_train_flops(o, total, n, 1) - no_queries) / static_cast<double>(n);
-      const double flops = (no_queries + per_query * static_cast<double>(queries)) * static_cast<double>(b);
+      const double flops = models::student_train_flops(o, total, n, queries) * static_cast<double>(b);
       auto& record = add_record(report, "student-train", args, device)
                          .set("batch", b)
                          .set("T", t)

@@ -31,6 +31,14 @@ std::function<torch::Tensor()> random_teacher_loss(models::TeacherModel teacher,
   };
 }
 
+namespace {
+
+// The query slots random_student_step gives the end after `end` frames: `queries`, or at the
+// paper's density (0) those frames and as many alternative views.
+int64_t queries_at_end(int64_t end, int64_t queries) { return queries > 0 ? queries : 2 * end; }
+
+}  // namespace
+
 std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::StudentModel student,
                                                                         const config::Config& config,
                                                                         const c10::Device& device, int64_t b, int64_t t,
@@ -45,7 +53,7 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
   batch->rgb = torch::randint(0, 256, {b, total, side, side, 3}, u8);
   batch->odometry = torch::randn({b, total, 7}, f);
   for (int64_t end : ends) {
-    const int64_t frames = queries > 0 ? 0 : end, q = queries > 0 ? queries : 2 * end;
+    const int64_t q = queries_at_end(end, queries), frames = queries > 0 ? 0 : end;
     data::QuerySet qs;
     qs.step = end - 1;
     qs.images =
@@ -75,7 +83,7 @@ std::function<torch::Tensor(trainer::GradReducer*)> random_student_step(models::
 
 int64_t student_step_queries(const std::vector<int64_t>& ends, int64_t queries) {
   int64_t total = 0;
-  for (int64_t end : ends) total += queries > 0 ? queries : 2 * end;
+  for (int64_t end : ends) total += queries_at_end(end, queries);
   return total;
 }
 
