@@ -159,11 +159,11 @@ struct TrainingUpdateGraph::State : torch::CustomClassHolder {
     return {grad_memory.clone(), grad_prepared.clone()};
   }
 
-  // With a weight copy: copies the master weights in (in place: the graphs stay valid) when any
-  // changed since the last time (an optimizer step, a checkpoint load bump their versions).
-  void refresh_weights() {
+  // With a weight copy: copies the master weights in (in place: the graphs stay valid) when
+  // forced or when any version counter moved since the last copy (in-place writes bump them).
+  void refresh_weights(bool force) {
     if (aliased) return;
-    bool changed = false;
+    bool changed = force;
     for (size_t k = 0; k < sources.size() && !changed; ++k) changed = sources[k]._version() != source_versions[k];
     if (!changed) return;
     torch::NoGradGuard no_grad;
@@ -310,7 +310,7 @@ TrainingUpdateGraph::TrainingUpdateGraph(StudentModel model, const TrainingUpdat
     s.params.push_back(run_params[k].value());
     numel += p.numel();
   }
-  s.refresh_weights();
+  s.refresh_weights(/*force=*/true);
   s.acc_flat = torch::zeros({numel}, torch::TensorOptions().device(device).dtype(torch::kFloat32));
   int64_t offset = 0;
   for (const auto& p : s.sources) {
@@ -350,12 +350,15 @@ torch::Tensor TrainingUpdateGraph::update(const torch::Tensor& memory, const tor
   const auto m = memory.scalar_type() == s.fwd_memory.scalar_type() ? memory : memory.to(s.fwd_memory.scalar_type());
   const auto p =
       prepared.scalar_type() == s.fwd_prepared.scalar_type() ? prepared : prepared.to(s.fwd_prepared.scalar_type());
-  s.refresh_weights();
-  if (!torch::GradMode::is_enabled() || !(m.requires_grad() || p.requires_grad() || !s.params.empty())) {
-    return s.run_forward(m, p);
-  }
+  const bool grad_path = torch::GradMode::is_enabled() && (m.requires_grad() || p.requires_grad() || !s.params.empty());
   // One sink per backward: a new token once the last one's sink has run.
-  if (!s.params.empty() && (!token_.defined() || token_generation_ != s.sinks_run)) {
+  const bool new_backward = grad_path && !s.params.empty() && (!token_.defined() || token_generation_ != s.sinks_run);
+  // The weights can only have changed since the last backward: copy them in at each new one
+  // whatever the version counters say (a fused optimizer kernel may write without bumping them;
+  // the copy is one small pass over the memory's weights per rollout piece).
+  s.refresh_weights(/*force=*/new_backward);
+  if (!grad_path) return s.run_forward(m, p);
+  if (new_backward) {
     token_ = GradientSink::apply(s_, at::TensorList(s.sources))[0];
     token_generation_ = s.sinks_run;
   }

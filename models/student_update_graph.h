@@ -30,9 +30,10 @@
 //
 // bf16 weights (the default with bf16 on CUDA): autocast casts every matmul weight to bf16 at each
 // use, i.e. twice per step (forward, recompute) for ~all of the memory's bytes. The graphs run on
-// a copy whose Linear / GRUCell weights are bf16 (the rest fp32), refreshed in place whenever the
-// master weights' version counters moved (after each optimizer step): the same bf16 operands, so
-// the same results, and the gradients w.r.t. the copy are accumulated in fp32 for the masters.
+// a copy whose Linear / GRUCell weights are bf16 (the rest fp32), refreshed in place at the first
+// update of every backward (the optimizer steps between backwards) and whenever the master weights'
+// version counters moved: the same bf16 operands, so the same results, and the gradients w.r.t.
+// the copy are accumulated in fp32 for the masters.
 //
 //   TrainingUpdateGraph g(student, {.batch = 32}, device, memory0, prepared.select(1, 0));
 //   for t: m = g.update(m, prepared.select(1, t));       // m carries a grad_fn

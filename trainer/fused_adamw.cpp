@@ -1,6 +1,7 @@
 #include "trainer/fused_adamw.h"
 
 #include <ATen/ops/_fused_adamw.h>
+#include <torch/csrc/autograd/variable.h>
 
 #include <map>
 #include <optional>
@@ -70,6 +71,9 @@ void FusedAdamW::fused_step(const std::optional<torch::Tensor>& found_inf) {
       at::_fused_adamw_(batch.params, batch.grads, batch.exp_avgs, batch.exp_avg_sqs, /*max_exp_avg_sqs=*/{}, steps,
                         options.lr(), beta1, beta2, options.weight_decay(), options.eps(), /*amsgrad=*/false,
                         /*maximize=*/false, /*grad_scale=*/std::nullopt, found_inf);
+      // _fused_adamw_ writes in place without bumping the version counters, unlike every other
+      // in-place op: bump them, so that copies which follow the weights by version see the step.
+      for (const auto& p : batch.params) torch::autograd::impl::bump_version(p);
     }
   }
 }

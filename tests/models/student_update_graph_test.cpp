@@ -178,7 +178,9 @@ void graph_equals_eager(bool bf16, double rtol, double atol) {
 }
 
 // The bf16 weight copy computes what autocast computes on the fp32 masters (the same bf16
-// operands), also after the masters changed in place (the copy follows their versions).
+// operands), also after the masters changed in place: by ops that bump their version counters
+// and by writes that do not (at::_fused_adamw_, the optimizer's kernel, is one; .data() writes
+// stand for it here): each backward starts from a fresh copy.
 TEST(TrainingUpdateGraph, Bf16WeightCopyEqualsAutocastOnMasterWeights_CUDA) {
   SKIP_WITHOUT_CUDA();
   const torch::Device cuda(torch::kCUDA);
@@ -191,16 +193,25 @@ TEST(TrainingUpdateGraph, Bf16WeightCopyEqualsAutocastOnMasterWeights_CUDA) {
   TrainingRollout masters(s, cuda, /*bf16=*/true, /*use_graph=*/false, /*bf16_weights=*/false);
   TrainingRollout copy(s, cuda, true, /*use_graph=*/true, /*bf16_weights=*/true);
   auto cpu_rng = [] { return at::globalContext().defaultGenerator(c10::Device(c10::DeviceType::CPU)).get_state(); };
-  for (int round = 0; round < 2; ++round) {
+  torch::Tensor previous;
+  for (int round = 0; round < 3; ++round) {
     SCOPED_TRACE(round);
     const auto expected = run_rollout(s, obs, goals, &masters);
+    if (previous.defined()) {  // the weights moved enough to tell a stale copy from a fresh one
+      ASSERT_FALSE(torch::allclose(expected.final_memory, previous, 1e-2, 1e-3));
+    }
+    previous = expected.final_memory;
     const auto rng_before = cpu_rng();
     const auto actual = run_rollout(s, obs, goals, &copy);  // round 0 builds the copy and the graphs
     EXPECT_TRUE(torch::equal(cpu_rng(), rng_before)) << "making the weight copy moved the CPU generator";
     EXPECT_TRUE(torch::allclose(actual.final_memory, expected.final_memory, 1e-3, 1e-5));
     expect_same_grads(expected.grads, actual.grads, 1e-3, 1e-5);
     torch::NoGradGuard no_grad;
-    for (auto& p : s->parameters()) p.add_(0.01 * torch::randn_like(p));  // as an optimizer step would
+    for (auto& p : s->parameters()) {
+      const auto step = 0.05 * torch::randn_like(p);
+      if (round == 0) p.add_(step);         // bumps p's version counter
+      else p.data().add_(step);             // does not
+    }
   }
 }
 

@@ -36,6 +36,20 @@ TEST(FusedAdamW, FirstStepByHand) {
   EXPECT_NEAR(s.exp_avg_sq().item<float>(), 0.0025f, 1e-8);
 }
 
+// _fused_adamw_ itself leaves the version counters alone; the step bumps them, so that copies
+// that follow the weights by version (the training rollout's bf16 weights) see every update.
+TEST(FusedAdamW, StepBumpsTheVersionOfEveryUpdatedParameter) {
+  auto p = torch::ones({3}, torch::requires_grad());
+  auto q = torch::ones({2}, torch::requires_grad());
+  FusedAdamW opt({p, q}, paper_like(0.1, 0.0));
+  p.mutable_grad() = torch::ones({3});  // q has no gradient: not updated, not bumped
+  const auto p_before = p._version(), q_before = q._version();
+  opt.step();
+  EXPECT_GT(p._version(), p_before);
+  EXPECT_EQ(q._version(), q_before);
+  EXPECT_NEAR(p[0].item<float>(), 0.9f, 1e-6);
+}
+
 struct Pair {
   std::vector<torch::Tensor> ours, theirs;
 };
