@@ -39,7 +39,10 @@ for step in "${steps[@]}"; do
     build)
       # shellcheck disable=SC2086  # BUILD_TARGET: several target names, split on purpose
       cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release >"$out/configure.log" 2>&1 &&
-        cmake --build "$build_dir" -j "$(nproc)" ${BUILD_TARGET:+--target $BUILD_TARGET} >"$out/build.log" 2>&1
+        # nproc obeys OMP_NUM_THREADS: a caller's OMP_NUM_THREADS=2 made this a 2-job build (> 550 s
+      # instead of 155 s on a 16-core H100 node)
+      cmake --build "$build_dir" -j "$(env -u OMP_NUM_THREADS -u OMP_THREAD_LIMIT nproc)" \
+        ${BUILD_TARGET:+--target $BUILD_TARGET} >"$out/build.log" 2>&1
       rc=$?
       [ $rc -ne 0 ] && grep -m5 -A10 "error" "$out/build.log" "$out/configure.log" | head -60 ;;
     tests)
