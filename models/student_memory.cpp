@@ -30,18 +30,4 @@ void StudentMemoryImpl::check_obs(const torch::Tensor& obs_token, int64_t batch,
               ": obs_token must be (B=", batch, ", ", obs_dim, "), got ", obs_token.sizes());
 }
 
-const std::vector<std::string>& student_memory_kinds() {
-  static const std::vector<std::string> kinds = {"kinaema", "moog", "lru", "ema", "xlstm", "gru"};
-  return kinds;
-}
-
-void check_student_memory_kind(const std::string& kind) {
-  std::string list;
-  for (const auto& k : student_memory_kinds()) {
-    if (k == kind) return;
-    list += (list.empty() ? "" : "|") + k;
-  }
-  throw std::invalid_argument("student memory kind '" + kind + "' is not one of " + list);
-}
-
 }  // namespace chimera::models

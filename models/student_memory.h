@@ -30,40 +30,10 @@
 #include <vector>
 
 #include "models/kinaema_options.h"
+#include "models/memories/memory_kinds.h"
+#include "models/memories/memory_options.h"
 
 namespace chimera::models {
-
-struct GruMemoryOptions {
-  int64_t hidden = 3072;  // H: the GRU hidden state is the memory
-};
-
-struct LruMemoryOptions {
-  int64_t state = 1536;    // N complex state dimensions = 2N real values
-  int64_t readout = 3072;  // width of the readout y = Re(C x) given to the decoder
-  double r_min = 0.9;      // eigenvalue moduli |λ| drawn in the ring [r_min, r_max] at init
-  double r_max = 0.999;
-  double max_phase = 6.283185307179586;  // eigenvalue phases drawn in [0, max_phase]
-};
-
-struct XlstmMemoryOptions {
-  int64_t heads = 4;
-  int64_t head_dim = 768;        // d_k = d_v: each head's matrix memory C is head_dim x head_dim
-  int64_t readout_queries = 20;  // learned queries per head that read C for the decoder
-  bool exp_forget = false;       // forget gate exp(f~) (true) or sigmoid(f~) (false)
-};
-
-struct MoogMemoryOptions {
-  int64_t tokens = 1024;  // S memory tokens
-  int64_t dim = 512;      // E token width
-  int64_t heads = 8;
-  int64_t layers = 1;  // predictor: pre-LN transformer blocks over the memory tokens
-  double mlp_ratio = 4.0;
-};
-
-struct EmaMemoryOptions {
-  int64_t slots = 20;  // S
-  int64_t dim = 7680;  // E
-};
 
 // Kinaema's fields are the base (so `options.memory.slots` etc. keep meaning Kinaema's
 // sizes, as `model.student.slots` does); the other kinds have their own sub-structs.
@@ -147,10 +117,5 @@ inline StudentMemoryShape slot_bank_shape(int64_t slots, int64_t dim, int64_t to
   s.slot_dim = dim;
   return s;
 }
-
-// Every kind, in Table 1 order after Kinaema.
-const std::vector<std::string>& student_memory_kinds();
-// Throws std::invalid_argument naming the allowed kinds when `kind` is not one of them.
-void check_student_memory_kind(const std::string& kind);
 
 }  // namespace chimera::models

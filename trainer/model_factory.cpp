@@ -64,23 +64,11 @@ models::StudentMemoryOptions student_memory_options(const config::Config& c) {
   o.heads = s.heads;
   o.mlp_ratio = s.mlp_ratio;
   o.gru_layers = s.gru_layers;
-  o.gru.hidden = s.gru.hidden;
-  o.lru.state = s.lru.state;
-  o.lru.readout = s.lru.readout;
-  o.lru.r_min = s.lru.r_min;
-  o.lru.r_max = s.lru.r_max;
-  o.lru.max_phase = s.lru.max_phase;
-  o.xlstm.heads = s.xlstm.heads;
-  o.xlstm.head_dim = s.xlstm.head_dim;
-  o.xlstm.readout_queries = s.xlstm.readout_queries;
-  o.xlstm.exp_forget = s.xlstm.forget_gate == "exp";
-  o.moog.tokens = s.moog.tokens;
-  o.moog.dim = s.moog.dim;
-  o.moog.heads = s.moog.heads;
-  o.moog.layers = s.moog.layers;
-  o.moog.mlp_ratio = s.moog.mlp_ratio;
-  o.ema.slots = s.ema.slots;
-  o.ema.dim = s.ema.dim;
+  o.gru = s.gru;
+  o.lru = s.lru;
+  o.xlstm = s.xlstm;
+  o.moog = s.moog;
+  o.ema = s.ema;
   return o;
 }
 
@@ -167,12 +155,7 @@ std::string student_display_name(const config::Config& c) {
   const std::string& kind = c.model.student.kind;
   const bool distilled = c.distill.weight > 0 && student_distillable(c);
   if (kind == "kinaema") return distilled ? "Chimera (ours)" : "Kinaema";
-  const std::string name = kind == "moog"    ? "MooG"
-                           : kind == "lru"   ? "LRU"
-                           : kind == "ema"   ? "EMA"
-                           : kind == "xlstm" ? "xLSTM"
-                           : kind == "gru"   ? "GRU"
-                                             : kind;
+  const std::string& name = models::student_memory_display_name(kind);
   return distilled ? name + " (distilled)" : name;
 }
 

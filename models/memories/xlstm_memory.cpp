@@ -83,7 +83,7 @@ torch::Tensor XlstmMemoryImpl::update(const torch::Tensor& memory, const torch::
   const XlstmInputs in = inputs(obs_token);
   const auto k = in.k.to(dtype), v = in.v.to(dtype);
   const auto i_pre = in.i_pre.to(dtype), f_pre = in.f_pre.to(dtype);
-  const auto log_f = options.xlstm.exp_forget ? f_pre : torch::log_sigmoid(f_pre);  // (B, H)
+  const auto log_f = options.xlstm.exp_forget() ? f_pre : torch::log_sigmoid(f_pre);  // (B, H)
   const auto m = torch::maximum(log_f + prev.m, i_pre);                             // (B, H)
   const auto i_s = torch::exp(i_pre - m), f_s = torch::exp(log_f + prev.m - m);     // (B, H), <= 1
   XlstmState next;

@@ -3,7 +3,7 @@
 // 2,359.3k values = 4 heads x 768 x 768 matrix memory).
 // Per head, with k scaled by 1/sqrt(d) and u = LayerNorm(õ_t):
 //   k, v = W_k u, W_v u;   i~ = w_i u + b_i (exponential input gate i = exp(i~));
-//   f~ = w_f u + b_f, log f = logsigmoid(f~) (or f~ with xlstm.exp_forget: f = exp(f~))
+//   f~ = w_f u + b_f, log f = logsigmoid(f~) (or f~ with xlstm.forget_gate = exp: f = exp(f~))
 //   stabiliser  m_t = max(log f + m_{t-1}, i~)
 //               i'  = exp(i~ - m_t),  f' = exp(log f + m_{t-1} - m_t)
 //   covariance  C_t = f' C_{t-1} + i' v k^T        (d_v x d_k)

@@ -306,7 +306,7 @@ TEST(XlstmMemory, StabilisedGatesMatchUnstabilisedFormula) {
     SCOPED_TRACE(exp_forget ? "exp forget" : "sigmoid forget");
     torch::manual_seed(4);
     auto o = tiny_memory_options("xlstm");
-    o.xlstm.exp_forget = exp_forget;
+    o.xlstm.forget_gate = exp_forget ? "exp" : "sigmoid";
     XlstmMemory x(o);
     x->to(torch::kDouble);
     {

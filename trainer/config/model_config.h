@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "models/memories/memory_kinds.h"
+#include "models/memories/memory_options.h"
 #include "trainer/config/validator.h"
 
 namespace chimera::config {
@@ -61,98 +63,6 @@ struct EncoderConfig {
   }
 };
 
-// `model.student.<kind>.*`: sizes of the alternative student memories (Table 1 baselines;
-// defaults give the paper's memory sizes, see models/student_memory.h).
-struct GruMemoryConfig {
-  int64_t hidden = 3072;
-  template <class V>
-  void visit(V& v) {
-    v.field("hidden", hidden, "gru: hidden state width H (the memory: H values)");
-  }
-  void validate(const Validator& c) const { c.positive("hidden", hidden); }
-};
-
-struct LruMemoryConfig {
-  int64_t state = 1536;
-  int64_t readout = 3072;
-  double r_min = 0.9;
-  double r_max = 0.999;
-  double max_phase = 6.283185307179586;
-  template <class V>
-  void visit(V& v) {
-    v.field("state", state, "lru: complex state dimensions N (the memory: 2N real values)");
-    v.field("readout", readout, "lru: width of the readout Re(C x) the decoder attends to");
-    v.field("r_min", r_min, "lru: smallest eigenvalue modulus at init (ring init)");
-    v.field("r_max", r_max, "lru: largest eigenvalue modulus at init (< 1)");
-    v.field("max_phase", max_phase, "lru: eigenvalue phases drawn in [0, max_phase] at init");
-  }
-  void validate(const Validator& c) const {
-    c.positive("state", state);
-    c.positive("readout", readout);
-    c.require(r_min >= 0.0 && r_min < 1.0, "r_min", "must be in [0, 1)", r_min);
-    c.require(r_max > r_min && r_max < 1.0, "r_max", "must be in (model.student.lru.r_min, 1)", r_max);
-    c.positive("max_phase", max_phase);
-  }
-};
-
-struct XlstmMemoryConfig {
-  int64_t heads = 4;
-  int64_t head_dim = 768;
-  int64_t readout_queries = 20;
-  std::string forget_gate = "sigmoid";
-  template <class V>
-  void visit(V& v) {
-    v.field("heads", heads, "xlstm: mLSTM heads H");
-    v.field("head_dim", head_dim, "xlstm: d_k = d_v per head (memory: H (d^2 + d + 1) values)");
-    v.field("readout_queries", readout_queries, "xlstm: learned queries per head reading C for the decoder");
-    v.field("forget_gate", forget_gate, "xlstm: sigmoid|exp forget gate");
-  }
-  void validate(const Validator& c) const {
-    c.positive("heads", heads);
-    c.positive("head_dim", head_dim);
-    c.positive("readout_queries", readout_queries);
-    c.one_of("forget_gate", forget_gate, {"sigmoid", "exp"});
-  }
-};
-
-struct MoogMemoryConfig {
-  int64_t tokens = 1024;
-  int64_t dim = 512;
-  int64_t heads = 8;
-  int64_t layers = 1;
-  double mlp_ratio = 4.0;
-  template <class V>
-  void visit(V& v) {
-    v.field("tokens", tokens, "moog: memory tokens S");
-    v.field("dim", dim, "moog: token width E");
-    v.field("heads", heads, "moog: attention heads (predictor and corrector)");
-    v.field("layers", layers, "moog: predictor transformer blocks");
-    v.field("mlp_ratio", mlp_ratio, "moog: MLP hidden / dim");
-  }
-  void validate(const Validator& c) const {
-    c.positive("tokens", tokens);
-    c.positive("dim", dim);
-    c.positive("heads", heads);
-    c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.student.moog.dim", heads);
-    c.positive("layers", layers);
-    c.positive("mlp_ratio", mlp_ratio);
-  }
-};
-
-struct EmaMemoryConfig {
-  int64_t slots = 20;
-  int64_t dim = 7680;
-  template <class V>
-  void visit(V& v) {
-    v.field("slots", slots, "ema: memory slots S, each with its own learned decay");
-    v.field("dim", dim, "ema: slot width E");
-  }
-  void validate(const Validator& c) const {
-    c.positive("slots", slots);
-    c.positive("dim", dim);
-  }
-};
-
 struct StudentConfig {
   std::string kind = "kinaema";
   int64_t slots = 20;  // B
@@ -161,11 +71,12 @@ struct StudentConfig {
   int64_t heads = 24;
   double mlp_ratio = 4.0;
   int64_t gru_layers = 3;
-  GruMemoryConfig gru;
-  LruMemoryConfig lru;
-  XlstmMemoryConfig xlstm;
-  MoogMemoryConfig moog;
-  EmaMemoryConfig ema;
+  // `model.student.<kind>.*`: the other memories' sizes, the models' own option structs.
+  models::GruMemoryOptions gru;
+  models::LruMemoryOptions lru;
+  models::XlstmMemoryOptions xlstm;
+  models::MoogMemoryOptions moog;
+  models::EmaMemoryOptions ema;
 
   template <class V>
   void visit(V& v) {
@@ -183,7 +94,7 @@ struct StudentConfig {
     v.section("ema", ema);
   }
   void validate(const Validator& c) const {
-    c.one_of("kind", kind, {"kinaema", "moog", "lru", "ema", "xlstm", "gru"});
+    c.one_of("kind", kind, models::student_memory_kinds());
     c.positive("slots", slots);
     c.positive("dim", dim);
     c.positive("layers", layers);

@@ -3,6 +3,7 @@
 // ConfigError naming the dotted key, e.g. "model.student.heads: must be > 0 (got 0)".
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "trainer/config/config_error.h"
 
@@ -47,6 +48,15 @@ class Validator {
     for (const char* a : allowed) {
       if (value == a) return;
       list += (list.empty() ? "" : "|") + std::string(a);
+    }
+    require(false, key, "must be one of " + list, "'" + value + "'");
+  }
+
+  void one_of(const std::string& key, const std::string& value, const std::vector<std::string>& allowed) const {
+    std::string list;
+    for (const auto& a : allowed) {
+      if (value == a) return;
+      list += (list.empty() ? "" : "|") + a;
     }
     require(false, key, "must be one of " + list, "'" + value + "'");
   }
