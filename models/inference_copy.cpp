@@ -1,6 +1,6 @@
 #include "models/inference_copy.h"
 
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/transformer_block.h"
 #include "models/vit.h"
 

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "models/history_transformer.h"
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/mim_head.h"
 #include "models/observation_encoder.h"
 #include "models/pose_decoder.h"

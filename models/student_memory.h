@@ -10,7 +10,7 @@
 // states are packed into one flat tensor; each kind documents its views.
 //
 // Kinds (Table 1 of the paper; default sizes = the paper's memory sizes):
-//   kinaema  (B, S, E)       20 x 3072            = 61,440 values    models/kinaema.h
+//   kinaema  (B, S, E)       20 x 3072            = 61,440 values    models/memories/kinaema.h
 //   gru      (B, H)          3072                 =  3,072           models/memories/gru_memory.h
 //   lru      (B, 2N) re|im   N = 1536 complex     =  3,072           models/memories/lru_memory.h
 //   xlstm    (B, C|n|m)      4 heads x 768 x 768  = 2,359,296 (C) + 3,072 (n) + 4 (m)
@@ -29,7 +29,7 @@
 #include <string>
 #include <vector>
 
-#include "models/kinaema_options.h"
+#include "models/memories/kinaema_options.h"
 #include "models/memories/memory_kinds.h"
 #include "models/memories/memory_options.h"
 

@@ -3,7 +3,7 @@
 #include <optional>
 
 #include "models/inference_copy.h"
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/step_autocast.h"
 
 #ifdef CHIMERA_HAS_CUDA

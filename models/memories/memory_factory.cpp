@@ -3,7 +3,7 @@
 #include <array>
 #include <stdexcept>
 
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/memories/ema_memory.h"
 #include "models/memories/gru_memory.h"
 #include "models/memories/lru_memory.h"

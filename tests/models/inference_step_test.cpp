@@ -12,7 +12,7 @@
 #include <torch/torch.h>
 
 #include "models/inference_copy.h"
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/student_step_graph.h"
 #include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"

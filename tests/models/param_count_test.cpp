@@ -3,7 +3,7 @@
 #include <torch/torch.h>
 
 #include "models/history_transformer.h"
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 #include "models/mim_head.h"
 #include "models/model_stats.h"
 #include "models/observation_encoder.h"

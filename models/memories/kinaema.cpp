@@ -1,4 +1,4 @@
-#include "models/kinaema.h"
+#include "models/memories/kinaema.h"
 
 #include "models/init.h"
 

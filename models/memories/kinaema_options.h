@@ -1,6 +1,6 @@
 #pragma once
 // Sizes of the Kinaema memory (DESIGN.md §4; defaults = paper). Its own header so that
-// models/student_memory.h (whose StudentMemoryOptions extends it) and models/kinaema.h
+// models/student_memory.h (whose StudentMemoryOptions extends it) and models/memories/kinaema.h
 // (whose KinaemaImpl implements StudentMemoryImpl) can both include it.
 #include <cstdint>
 

@@ -11,7 +11,7 @@
 #include "models/linear.h"
 
 #include "models/gru_gate.h"
-#include "models/kinaema_options.h"
+#include "models/memories/kinaema_options.h"
 #include "models/student_memory.h"
 #include "models/transformer_block.h"
 
