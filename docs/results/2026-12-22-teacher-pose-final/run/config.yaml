@@ -1,7 +1,7 @@
 data:
-  train: /tmp/chimera-ablation/pose/data/train.h5
+  train: /work/main/runs/gpu-repro/data/train.h5
   val: datasets/repro/val.h5
-  test: /tmp/chimera-ablation/pose/data/test.h5
+  test: /work/main/runs/gpu-repro/data/test.h5
   split: train
   out: ""
   episodes: 2000
@@ -112,8 +112,8 @@ train:
   seed: 0
   log_every: 50
   max_bad_steps: 10
-  max_minutes: 5.2
-  out: /tmp/chimera-ablation/pose/teacher
+  max_minutes: 4.0
+  out: /work/main/runs/gpu-repro/teacher
   device: auto
   activation_checkpointing: none
   recompute_chunk: 256
@@ -187,7 +187,7 @@ eval:
   precision: auto
 validation:
   every_steps: 750
-  data: /tmp/chimera-ablation/pose/data/val-curve.h5
+  data: /work/main/runs/gpu-repro/data/val-curve.h5
   episodes: 32
   seq_len: 0
   metric: rpe_loss
