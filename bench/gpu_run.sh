@@ -6,6 +6,8 @@
 # node) | "bench:<case> [flags...]" (e.g. "bench:student-step --reference --repeats 5") |
 # "repro:<stage>..." (scripts/repro.sh in REPRO_ROOT, default /tmp/chimera-repro; its runs are
 # packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given) |
+# "untar:FILE" (a committed state tar, e.g. docs/results/2026-12-22-teacher-pose-final/teacher-state.tar.gz,
+# extracted into REPRO_ROOT: a later repro step resumes from it) |
 # "ablation:VARIANTS <stage>..." (scripts/teacher_ablation.sh in ABLATION_ROOT, default
 # /tmp/chimera-ablation; each variant packed into OUT/NAME.tar.gz, the eval summaries copied to OUT).
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
@@ -72,6 +74,10 @@ for step in "${steps[@]}"; do
       scripts/repro.sh "${words[@]}"
       rc=$?
       scripts/repro.sh pack "$out" ;;
+    untar:*)
+      mkdir -p "${REPRO_ROOT:-/tmp/chimera-repro}"
+      tar -xf "${step#untar:}" -C "${REPRO_ROOT:-/tmp/chimera-repro}"
+      rc=$? ;;
     ablation:*)
       read -ra words <<<"${step#ablation:}"
       export CHIMERA="${CHIMERA_BIN:-$build_dir/chimera}"
