@@ -66,7 +66,7 @@ public:
   // low-cardinality). accuracy: a fraction in [0, 1].
   void set_eval_accuracy(const std::string &model, const std::string &threshold,
                          int64_t seq_len, double accuracy);
-  // A validation during training (trainer/validation_curve.h) at optimizer step
+  // A validation during training (trainer/eval/validation_curve.h) at optimizer step
   // `step`: rpe_loss, and accuracy by threshold (as set_eval_accuracy, 0..1).
   void set_validation(int64_t step, double rpe_loss,
                       const std::map<std::string, double> &accuracy);

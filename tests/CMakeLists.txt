@@ -33,8 +33,8 @@ chimera_add_test_folder(data DEPS chimera_data)
 chimera_add_test_folder(checkpoints DEPS chimera_checkpoints)
 chimera_add_test_folder(monitoring DEPS chimera_monitoring)
 chimera_add_test_folder(launch DEPS chimera_launch)
-chimera_add_test_folder(trainer DEPS chimera_trainer)
-chimera_add_test_folder(cache DEPS chimera_trainer)
+chimera_add_test_folder(trainer DEPS chimera_bench chimera_trainer)
+chimera_add_test_folder(cache DEPS chimera_bench chimera_trainer)
 
 # chimera_add_mpi_test(<name> NP <n> TARGET <gtest exe> [FILTER <gtest filter>]):
 # runs the given GoogleTest binary on n ranks under a real mpirun.

@@ -17,6 +17,7 @@
 #include "trainer/grad_reducer.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
+#include "trainer/sampler_checkpoint.h"
 #include "trainer/runtime.h"
 #include "trainer/sample_rng.h"
 #include "trainer/teacher_targets.h"

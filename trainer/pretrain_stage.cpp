@@ -11,6 +11,7 @@
 #include "trainer/autocast.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
+#include "trainer/sampler_checkpoint.h"
 #include "trainer/sample_rng.h"
 #include "trainer/runtime.h"
 #include "trainer/training_session.h"

@@ -4,7 +4,6 @@
 #include <iostream>
 
 #include "launch/rank_zero.h"
-#include "trainer/training_session.h"
 
 namespace chimera::trainer {
 
@@ -56,24 +55,6 @@ data::SamplerOptions sampler_options(const config::Config& config, int64_t episo
   options.batch_size = config.train.batch_size / world;
   options.drop = config.data.uneven == "drop";
   return options;
-}
-
-namespace {
-constexpr const char* kSamplerBlob = "sampler";
-}  // namespace
-
-data::SamplerState resume_with_sampler(TrainingSession& session) {
-  auto checkpoint = session.resume();
-  if (!checkpoint) return {};
-  return data::SamplerState::from_string(checkpoint->rank_state(session.restore_rank()).blobs.at(kSamplerBlob));
-}
-
-void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request) {
-  request.rank_blobs[kSamplerBlob] = loader.state().to_string();
-}
-
-void save_sampler(const data::SamplerState& next, checkpoints::SaveRequest& request) {
-  request.rank_blobs[kSamplerBlob] = next.to_string();
 }
 
 }  // namespace chimera::trainer

@@ -8,12 +8,9 @@
 #include "data/batch_builder.h"
 #include "data/batch_loader.h"
 #include "data/episode_dataset.h"
-#include "checkpoints/save_request.h"
 #include "trainer/config/config.h"
 
 namespace chimera::trainer {
-
-class TrainingSession;
 
 // Creates `run_dir`; rank 0 writes <run_dir>/config.yaml and, if `print`, prints it.
 void prepare_run_dir(const config::Config& config, const std::filesystem::path& run_dir, bool print);
@@ -28,14 +25,5 @@ bool pin_host_memory(const config::Config& config);
 
 // Sampler of this rank over `episodes`, `global_batch` split over the world.
 data::SamplerOptions sampler_options(const config::Config& config, int64_t episodes, int rank, int world);
-
-// Resumes the session (model, optimizer, RNG: checkpoint.resume) and returns
-// where this rank's data sampler stood then ({} on a fresh start).
-data::SamplerState resume_with_sampler(TrainingSession& session);
-
-// Stores this rank's sampler position in a checkpoint, for resume_with_sampler.
-void save_sampler(const data::BatchLoader& loader, checkpoints::SaveRequest& request);
-// Same, for a stage that reads ahead: `next` is the position of the next batch it will train on.
-void save_sampler(const data::SamplerState& next, checkpoints::SaveRequest& request);
 
 }  // namespace chimera::trainer

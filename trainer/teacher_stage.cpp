@@ -10,6 +10,7 @@
 #include "trainer/eval/validation.h"
 #include "trainer/model_factory.h"
 #include "trainer/run_setup.h"
+#include "trainer/sampler_checkpoint.h"
 #include "trainer/sample_rng.h"
 #include "trainer/runtime.h"
 #include "trainer/training_session.h"

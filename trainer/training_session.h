@@ -20,7 +20,7 @@
 // CLI exits with kRequeueExitCode (trainer/runtime.h) so a SLURM script requeues the job. With a validation
 // (set_validation, validation.every_steps > 0): the held-out curve in RUN/validation.jsonl every
 // that many steps and at the end, and with validation.patience a checkpointed, finished stop at its
-// plateau (trainer/validation_curve.h), which a rerun with checkpoint.resume=auto keeps.
+// plateau (trainer/eval/validation_curve.h), which a rerun with checkpoint.resume=auto keeps.
 #include <chrono>
 #include <filesystem>
 #include <functional>
@@ -40,7 +40,7 @@
 #include "trainer/lr_schedule.h"
 #include "trainer/progress_log.h"
 #include "trainer/step_budget.h"
-#include "trainer/validation_curve.h"
+#include "trainer/eval/validation_curve.h"
 
 namespace chimera::checkpoints {
 class Checkpointer;

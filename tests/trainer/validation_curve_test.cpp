@@ -1,4 +1,4 @@
-// ValidationCurve (trainer/validation_curve.h): the plateau rule on hand-made curves, and the
+// ValidationCurve (trainer/eval/validation_curve.h): the plateau rule on hand-made curves, and the
 // file as the curve's state — a resumed run drops the points after its checkpoint and decides as
 // the uninterrupted run does.
 #include <gtest/gtest.h>
@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "../checkpoints/checkpoint_fixtures.h"
-#include "trainer/validation_curve.h"
+#include "trainer/eval/validation_curve.h"
 
 namespace chimera::trainer {
 namespace {

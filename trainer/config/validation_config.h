@@ -1,6 +1,6 @@
 #pragma once
 // Validation during training (`validation.*`): the held-out curve a run is trained along and,
-// with `patience`, stopped at its plateau (trainer/validation_curve.h).
+// with `patience`, stopped at its plateau (trainer/eval/validation_curve.h).
 // Each struct lists its fields once in `visit` (YAML read/write, overrides and
 // key listing all reuse it) and checks itself in `validate`; cross-area checks
 // live in Config::validate (config.cpp).

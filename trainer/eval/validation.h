@@ -3,7 +3,7 @@
 // scores a checkpoint of it (eval_model.h) — the first validation.episodes episodes of
 // validation.data (default data.val), at T = validation.seq_len, the alternative views answerable
 // from M_T — so the
-// curve a run writes (trainer/validation_curve.h) is the Table-1 measure along training.
+// curve a run writes (trainer/eval/validation_curve.h) is the Table-1 measure along training.
 // Collective: every rank calls it on its share of the episodes; counts and losses are summed over
 // ranks, so every world size gives the same point.
 #include <functional>
@@ -12,7 +12,7 @@
 #include "launch/communicator.h"
 #include "trainer/config/config.h"
 #include "trainer/eval/eval_model.h"
-#include "trainer/validation_curve.h"
+#include "trainer/eval/validation_curve.h"
 
 namespace chimera::data {
 class EpisodeDataset;

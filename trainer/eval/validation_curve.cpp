@@ -1,4 +1,4 @@
-#include "trainer/validation_curve.h"
+#include "trainer/eval/validation_curve.h"
 
 #include <fstream>
 #include <nlohmann/json.hpp>
