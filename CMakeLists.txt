@@ -10,6 +10,8 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# An installed chimera finds LibTorch, HDF5, prometheus-cpp... where it was linked against them.
+set(CMAKE_INSTALL_RPATH_USE_LINK_PATH ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -52,6 +54,13 @@ add_subdirectory(checkpoints)
 add_subdirectory(monitoring)
 add_subdirectory(launch)
 add_subdirectory(trainer)
+
+# `cmake --install build --prefix P`: P/bin/chimera, and in P/share/chimera the files it reads,
+# under their source-tree paths (common/resource_path.h finds them there).
+install(TARGETS chimera RUNTIME DESTINATION bin)
+install(DIRECTORY configs DESTINATION share/chimera)
+install(FILES trainer/eval/plot_report.py DESTINATION share/chimera/trainer/eval)
+install(DIRECTORY bench/reference DESTINATION share/chimera/bench FILES_MATCHING PATTERN "*.py")
 
 if(CHIMERA_BUILD_TESTS)
   enable_testing()

@@ -25,6 +25,7 @@
 #include <c10/cuda/CUDACachingAllocator.h>
 #endif
 
+#include "common/resource_path.h"
 #include "launch/local_communicator.h"
 #include "trainer/grad_reducer.h"
 #include "trainer/optimizer.h"
@@ -259,7 +260,7 @@ double num_field(const Record& r, const std::string& key) {
 }  // namespace
 
 void run_reference(const std::string& case_name, const BenchArgs& args, const c10::Device& device, Report& report) {
-  const std::string script = std::string(CHIMERA_SOURCE_DIR) + "/bench/reference/bench_reference.py";
+  const std::string script = common::resource_path("bench/reference/bench_reference.py").string();
   const std::string config_path = temp_path("config.yaml"), out_path = temp_path("reference.json"),
                     log_path = temp_path("reference.log");
   const ScratchFiles scratch{{config_path, out_path, log_path}};

@@ -1,6 +1,7 @@
 // `chimera quickstart [--out DIR]`: the whole pipeline on a CPU-sized config.
 #include <ctime>
 
+#include "common/resource_path.h"
 #include "trainer/cli/command.h"
 #include "trainer/quickstart.h"
 
@@ -10,7 +11,7 @@ void add_quickstart_command(CommandSet& commands) {
   static CommonArgs args;
   static std::string out;
   CLI::App* sub = commands.add("quickstart", "The whole pipeline on a tiny CPU-sized config, end to end", args, [] {
-    if (args.config_path.empty()) args.config_path = std::string(CHIMERA_SOURCE_DIR) + "/configs/quickstart.yaml";
+    if (args.config_path.empty()) args.config_path = common::resource_path("configs/quickstart.yaml").string();
     if (out.empty()) {
       char stamp[32];
       const std::time_t now = std::time(nullptr);

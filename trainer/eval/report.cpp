@@ -14,6 +14,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "common/resource_path.h"
 #include "trainer/eval/report_markdown.h"
 #include "trainer/eval/results_json.h"
 
@@ -73,7 +74,7 @@ std::string utc_now() {
 
 std::string plot_script_path() {
   const char* env = std::getenv("CHIMERA_PLOT_SCRIPT");
-  const std::string path = env && *env ? env : std::string(CHIMERA_SOURCE_DIR) + "/trainer/eval/plot_report.py";
+  const std::string path = env && *env ? env : common::resource_path("trainer/eval/plot_report.py").string();
   if (!is_file(path))
     throw std::runtime_error(path + ": plot script not found (set CHIMERA_PLOT_SCRIPT to trainer/eval/plot_report.py)");
   return path;

@@ -9,8 +9,8 @@
 
 namespace chimera::trainer {
 
-// Path of plot_report.py: $CHIMERA_PLOT_SCRIPT if set, else
-// CHIMERA_SOURCE_DIR/trainer/eval/plot_report.py (throws when it does not exist).
+// Path of plot_report.py: $CHIMERA_PLOT_SCRIPT if set, else where common::resource_path finds
+// trainer/eval/plot_report.py (installed or in the source tree; throws when it does not exist).
 std::string plot_script_path();
 
 // Runs `python3 plot_report.py results_json figures_dir`. Throws std::runtime_error
