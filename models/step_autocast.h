@@ -1,6 +1,6 @@
 #pragma once
 // bf16 autocast on CUDA for a scope, for the graphed steps (models/student_step_graph.h,
-// models/student_update_graph.h; the models library cannot use trainer/autocast.h). With
+// models/training_update_graph.h; the models library cannot use trainer/autocast.h). With
 // cache = false autocast keeps no weight casts: a captured graph never refers to a cached cast,
 // and a no-grad forward never leaves a gradient-less cast for a later recompute to pick up.
 #include <ATen/autocast_mode.h>

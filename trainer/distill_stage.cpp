@@ -9,7 +9,7 @@
 #include "data/image_norm.h"
 #include "launch/world.h"
 #include "models/losses.h"
-#include "models/student_update_graph.h"
+#include "models/training_update_graph.h"
 #include "models/train_flops.h"
 #include "trainer/autocast.h"
 #include "trainer/cache/cached_teacher_targets.h"
@@ -162,7 +162,7 @@ StepOutput distill_step(DistillStepContext& ctx, const data::Batch& batch, const
     const torch::Tensor& piece_goals = last ? frame_goals : frame_goals_copy;
     for (int64_t t = piece_start; t < piece_end; ++t) {
       // One recompute node per update (graphed, or train.activation_checkpointing=full): the piece
-      // keeps only M_t per step for its backward (models/student_update_graph.h, student_model.cpp).
+      // keeps only M_t per step for its backward (models/training_update_graph.h, student_model.cpp).
       const auto prepared = obs.select(1, t - piece_start);
       memory = ctx.rollout ? ctx.rollout->update(memory, prepared) : student->update_prepared(memory, prepared);
       if (next_end < ends.size() && t + 1 == ends[next_end]) {

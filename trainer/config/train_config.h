@@ -53,7 +53,7 @@ struct TrainConfig {
   std::string activation_checkpointing = "full";
   int64_t recompute_chunk = 256;  // images per recomputed ViT chunk (backward holds one chunk)
   // Student training: each recurrent update one autograd node replaying CUDA graphs (forward, and
-  // recompute + backward; models/student_update_graph.h). auto = on CUDA; on = also on CPU, where
+  // recompute + backward; models/training_update_graph.h). auto = on CUDA; on = also on CPU, where
   // the same node runs eagerly (tests); off = the model's own update. Recomputes the update in
   // backward whatever activation_checkpointing says (as "full" does). Its *_CUDA tests pass on
   // an H100 (2026-12-21), where a paper-size student trains 1.2x faster than with off.

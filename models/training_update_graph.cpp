@@ -1,4 +1,4 @@
-#include "models/student_update_graph.h"
+#include "models/training_update_graph.h"
 
 #include <torch/csrc/autograd/custom_function.h>
 

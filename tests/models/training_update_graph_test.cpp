@@ -1,4 +1,4 @@
-// models/student_update_graph.h: the training rollout's update as one node per step (forward F,
+// models/training_update_graph.h: the training rollout's update as one node per step (forward F,
 // backward = recompute + vjp G, parameter gradients accumulated and handed to autograd by a sink
 // node) gives the gradients
 // of plain autograd through the model's own updates — every parameter of the student, the
@@ -11,7 +11,7 @@
 #include <optional>
 #include <string>
 
-#include "models/student_update_graph.h"
+#include "models/training_update_graph.h"
 #include "tests/models/cuda_test_util.h"
 #include "tests/models/tiny_models.h"
 
