@@ -38,12 +38,6 @@ std::string human(double v) {
   return os.str();
 }
 
-// The inside of a JSON string literal: nlohmann's escaping (quotes, backslashes, control characters).
-std::string json_escape(const std::string& s) {
-  const std::string quoted = nlohmann::json(s).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
-  return quoted.substr(1, quoted.size() - 2);
-}
-
 }  // namespace
 
 void add_info_command(CommandSet& commands) {
@@ -97,32 +91,25 @@ void add_info_command(CommandSet& commands) {
     if (json) {
       // Top level: params_total = student + teacher; params = each model's total and its
       // submodules under dotted names ("student", "student.memory", ...).
-      std::ostringstream os;
-      os << "{\n  \"params_total\": " << infos[0].total + infos[1].total << ",\n  \"params\": {";
+      nlohmann::ordered_json out;
+      out["params_total"] = infos[0].total + infos[1].total;
+      auto& params = out["params"];
       for (size_t k = 0; k < infos.size(); ++k) {
         const std::string prefix = k == 0 ? "student" : "teacher";
-        os << (k ? ", " : "") << "\"" << prefix << "\": " << infos[k].total;
-        for (const auto& p : infos[k].params) {
-          os << ", \"" << prefix << "." << json_escape(p.name) << "\": " << p.params;
-        }
+        params[prefix] = infos[k].total;
+        for (const auto& p : infos[k].params) params[prefix + "." + p.name] = p.params;
       }
-      os << "},\n  \"memory_kind\": \"" << json_escape(so.memory.kind) << "\",\n  \"memory_values\": " << memory_values
-         << ",\n  \"seq_len\": " << frames << ",\n  \"models\": {";
+      out["memory_kind"] = so.memory.kind;
+      out["memory_values"] = memory_values;
+      out["seq_len"] = frames;
       for (size_t k = 0; k < infos.size(); ++k) {
-        const auto& info = infos[k];
-        os << (k ? "," : "") << "\n    \"" << (k == 0 ? "student" : "teacher") << "\": {\"params_total\": " << info.total
-           << ", \"params\": {";
-        for (size_t i = 0; i < info.params.size(); ++i) {
-          os << (i ? ", " : "") << "\"" << json_escape(info.params[i].name) << "\": " << info.params[i].params;
-        }
-        os << "}, \"flops\": {";
-        for (size_t i = 0; i < info.flops.size(); ++i) {
-          os << (i ? ", " : "") << "\"" << info.flops[i].first << "\": " << std::setprecision(17) << info.flops[i].second;
-        }
-        os << "}}";
+        auto& model = out["models"][k == 0 ? "student" : "teacher"];
+        model["params_total"] = infos[k].total;
+        model["params"] = nlohmann::ordered_json::object();
+        for (const auto& p : infos[k].params) model["params"][p.name] = p.params;
+        for (const auto& [name, flops] : infos[k].flops) model["flops"][name] = flops;
       }
-      os << "\n  }\n}\n";
-      std::cout << os.str();
+      std::cout << out.dump(2) << "\n";
       return 0;
     }
     for (const auto& info : infos) {
