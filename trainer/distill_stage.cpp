@@ -239,9 +239,10 @@ int run_distillation(const config::Config& config, const StageOptions& options) 
     }
   }
 
-  SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps};
-  setup.log_name = progress_name(config);    // Chimera and Kinaema runs side by side read apart
-  setup.log_components = {"rpe", "λ·dist"};  // loss = rpe + λ·dist; the raw L_dist is in the metrics
+  // The log name tells Chimera and Kinaema runs side by side apart; loss = rpe + λ·dist (the raw
+  // L_dist is in the metrics).
+  const SessionSetup setup{"distill", run_dir, dataset->num_episodes(), config.distill.epochs, config.train.steps,
+                           progress_name(config), {"rpe", "λ·dist"}};
   TrainingSession session(config, setup, *student, "student");
   if (cached) cached->set_metrics(session.metrics());
   session.set_validation(make_validation(config, live_student(student, config, device, rollout_in_bf16(config, device)),

@@ -38,7 +38,8 @@ int run_encoder_pretraining(const config::Config& config, const StageOptions& op
   auto dataset = open_split(config, "train");
   torch::manual_seed(static_cast<uint64_t>(config.train.seed));
   auto model = make_encoder_pretrainer(config);
-  SessionSetup setup{"pretrain", run_dir, dataset->num_episodes(), config.pretrain.epochs, config.train.steps};
+  const SessionSetup setup{"pretrain", run_dir, dataset->num_episodes(), config.pretrain.epochs, config.train.steps,
+                           "", {}};
   model->to(training_device(config.train));
   TrainingSession session(config, setup, *model, "encoder");
   // Resume (or its refusal) before the run folder gets this run's config.yaml.

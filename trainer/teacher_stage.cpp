@@ -34,7 +34,7 @@ int run_teacher_training(const config::Config& config, const StageOptions& optio
   auto dataset = open_split(config, "train");
   torch::manual_seed(static_cast<uint64_t>(config.train.seed));  // same initial weights on every run
   auto teacher = make_teacher(config);
-  SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps};
+  const SessionSetup setup{"teacher", run_dir, dataset->num_episodes(), config.train.epochs, config.train.steps, "", {}};
   teacher->to(training_device(config.train));  // before the session's reducer hooks it
   TrainingSession session(config, setup, *teacher, "teacher");
   session.set_validation(make_validation(config, live_teacher(teacher, config, config.train.max_len),
