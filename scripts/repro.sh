@@ -53,13 +53,16 @@
 # both as step counts beside the step totals.
 # Env: CHIMERA (binary, default build/chimera), REPRO_CONFIG (default configs/repro-h100.yaml),
 # REPRO_ROOT (default runs/repro, must match the config's out paths), REPRO_OVERRIDES (extra
-# key=value overrides for every stage, e.g. for a CPU smoke run).
+# key=value overrides for every stage, e.g. for a CPU smoke run), REPRO_STUDENT_OVERRIDES (more, for
+# the student stages and their calibration only, after REPRO_OVERRIDES: e.g. the students' own
+# learning rate, "optim.lr=1.5e-4 optim.warmup_epochs=9.5", as the paper trains them).
 set -uo pipefail
 cd "$(dirname "$0")/.." || exit 1
 chimera=${CHIMERA:-build/chimera}
 config=${REPRO_CONFIG:-configs/repro-h100.yaml}
 root=${REPRO_ROOT:-runs/repro}
 read -ra extra <<<"${REPRO_OVERRIDES:-}"
+read -ra student_extra <<<"${REPRO_STUDENT_OVERRIDES:-}"
 mkdir -p "$root/logs"
 
 from_steps_env() {  # KEY VAR: KEY=VAR from calibrate's steps.env (0 without one: epochs, no curriculum)
@@ -233,7 +236,8 @@ student_stage() {  # NAME [KEY=VALUE...]: a student (Chimera or Kinaema) trained
   batch_key=$(student_batch_key) || return
   weights=$(encoder_key)
   read -ra validation <<<"$(validation_keys STUDENT_STEPS)"
-  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" ${weights:+"$weights"} \
+  run_logged "$name" "$chimera" distill --config "$config" "${extra[@]}" "${student_extra[@]}" "${data_keys[@]}" \
+    ${weights:+"$weights"} \
     ${batch_key:+"$batch_key"} "${validation[@]}" \
     checkpoint.resume=auto "distill.out=$root/$name" "$(from_steps_env train.steps STUDENT_STEPS)" "$@" \
     ${seed_key:+"$seed_key"}
@@ -301,7 +305,8 @@ measure_rates() {  # prints "TEACHER_FULL TEACHER_SHORT STUDENT" in seq/s, or fa
       { echo "repro: calibrate: teacher failed (see $root/logs/calibrate-teacher-$k.log)" >&2; return 1; }
   done
   for ((k = 1; k <= students; k++)); do
-    "$chimera" distill --config "$config" "${extra[@]}" "${data_keys[@]}" distill.weight=0 ${batch_key:+"$batch_key"} \
+    "$chimera" distill --config "$config" "${extra[@]}" "${student_extra[@]}" "${data_keys[@]}" distill.weight=0 \
+      ${batch_key:+"$batch_key"} \
       "distill.out=$scratch/student-$k" "train.steps=$n_student" train.log_every=$((n_student / 3)) \
       >"$root/logs/calibrate-student-$k.log" 2>&1 &
     pids+=($!)

@@ -229,3 +229,16 @@ def test_every_repro_run_fits_a_committable_checkpoint():
         assert len(totals) == 2, info.stdout  # student, teacher
         for params in totals:
             assert 3 * 4 * params < 15 * 2**20, (kind, params)
+
+
+def test_student_overrides_reach_the_students_only(tmp_path):
+    """REPRO_STUDENT_OVERRIDES (the students' own learning rate, as the paper trains them) goes to
+    the student stages after REPRO_OVERRIDES, and not to the teacher."""
+    root = tmp_path / "repro"
+    r = repro(root, "data", "calibrate", "teacher", "kinaema", REPRO_CALIBRATED_RATES="100 200 4",
+              REPRO_STUDENT_BATCH="2", REPRO_TEACHER_S="0.5", REPRO_STUDENT_OVERRIDES="optim.lr=0.00042")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
+    student = yaml.safe_load((root / "kinaema" / "config.yaml").read_text())
+    teacher = yaml.safe_load((root / "teacher" / "config.yaml").read_text())
+    assert student["optim"]["lr"] == 0.00042
+    assert teacher["optim"]["lr"] != 0.00042
