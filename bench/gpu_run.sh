@@ -7,7 +7,8 @@
 # "repro:<stage>..." (scripts/repro.sh in REPRO_ROOT, default /tmp/chimera-repro; its runs are
 # packed into OUT afterwards, and unpacked first from REPRO_STATE when that folder is given) |
 # "untar:FILE" (a committed state tar, e.g. docs/results/2026-12-22-teacher-pose-final/teacher-state.tar.gz,
-# extracted into REPRO_ROOT: a later repro step resumes from it) |
+# extracted into REPRO_ROOT: a later repro step resumes from it) | "unpack:DIR" (the repro-*.tar that
+# an earlier call's repro step packed, carried back in DIR, into REPRO_ROOT, whatever it holds) |
 # "ablation:VARIANTS <stage>..." (scripts/teacher_ablation.sh in ABLATION_ROOT, default
 # /tmp/chimera-ablation; each variant packed into OUT/NAME.tar.gz, the eval summaries copied to OUT).
 # A bundle from scripts/offline_bundle.sh in .bundle is unpacked first (offline nodes).
@@ -74,6 +75,9 @@ for step in "${steps[@]}"; do
       scripts/repro.sh "${words[@]}"
       rc=$?
       scripts/repro.sh pack "$out" ;;
+    unpack:*)
+      REPRO_ROOT="${REPRO_ROOT:-/tmp/chimera-repro}" scripts/repro.sh unpack "${step#unpack:}"
+      rc=$? ;;
     untar:*)
       mkdir -p "${REPRO_ROOT:-/tmp/chimera-repro}"
       tar -xf "${step#untar:}" -C "${REPRO_ROOT:-/tmp/chimera-repro}"
