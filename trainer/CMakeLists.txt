@@ -9,15 +9,17 @@
 #   chimera_bench    bench/      benchmarks (chimera bench)
 #   chimera          cli/        the command line
 add_subdirectory(config)
-chimera_add_library(chimera_runtime
-  SOURCES runtime.cpp run_setup.cpp model_factory.cpp teacher_targets.cpp
+set(runtime_sources runtime.cpp run_setup.cpp model_factory.cpp teacher_targets.cpp)
+chimera_add_library(chimera_runtime SOURCES ${runtime_sources}
   DEPS chimera_config chimera_models chimera_data chimera_checkpoints chimera_monitoring chimera_launch)
 add_subdirectory(cache)
 add_subdirectory(eval)
-chimera_add_library(chimera_trainer
-  EXCLUDE "/cli/" "/config/" "/cache/" "/eval/" "/bench/"
-          "/runtime\\.cpp$" "/run_setup\\.cpp$" "/model_factory\\.cpp$" "/teacher_targets\\.cpp$"
-  DEPS chimera_cache chimera_eval chimera_runtime)
+set(not_the_loops "/cli/" "/config/" "/cache/" "/eval/" "/bench/")
+foreach(file ${runtime_sources})
+  string(REPLACE "." "\\." pattern "/${file}$")
+  list(APPEND not_the_loops "${pattern}")
+endforeach()
+chimera_add_library(chimera_trainer EXCLUDE ${not_the_loops} DEPS chimera_cache chimera_eval chimera_runtime)
 add_subdirectory(bench)
 
 file(GLOB cli_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)

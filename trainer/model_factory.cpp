@@ -58,12 +58,7 @@ models::StudentMemoryOptions student_memory_options(const config::Config& c) {
   o.obs_patches = obs.vit.num_patches();
   o.obs_patch_dim = obs.patch_proj_dim;
   o.obs_odom_dim = obs.odom_dim;
-  o.slots = s.slots;
-  o.dim = s.dim;
-  o.layers = s.layers;
-  o.heads = s.heads;
-  o.mlp_ratio = s.mlp_ratio;
-  o.gru_layers = s.gru_layers;
+  static_cast<models::KinaemaSizes&>(o) = s;
   o.gru = s.gru;
   o.lru = s.lru;
   o.xlstm = s.xlstm;

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "models/memories/kinaema_options.h"
 #include "models/memories/memory_kinds.h"
 #include "models/memories/memory_options.h"
 #include "trainer/config/validator.h"
@@ -63,14 +64,9 @@ struct EncoderConfig {
   }
 };
 
-struct StudentConfig {
+// `model.student.*`: the kind and Kinaema's sizes (the model's own struct; its keys sit at this level).
+struct StudentConfig : models::KinaemaSizes {
   std::string kind = "kinaema";
-  int64_t slots = 20;  // B
-  int64_t dim = 3072;  // E
-  int64_t layers = 3;
-  int64_t heads = 24;
-  double mlp_ratio = 4.0;
-  int64_t gru_layers = 3;
   // `model.student.<kind>.*`: the other memories' sizes, the models' own option structs.
   models::GruMemoryOptions gru;
   models::LruMemoryOptions lru;
@@ -81,12 +77,7 @@ struct StudentConfig {
   template <class V>
   void visit(V& v) {
     v.field("kind", kind, "memory architecture: kinaema|moog|lru|ema|xlstm|gru (slots..gru_layers size kinaema)");
-    v.field("slots", slots, "kinaema: memory slots B");
-    v.field("dim", dim, "kinaema: slot width E");
-    v.field("layers", layers, "kinaema: self-attention layers over the slots");
-    v.field("heads", heads, "kinaema: attention heads");
-    v.field("mlp_ratio", mlp_ratio, "kinaema: MLP hidden / dim");
-    v.field("gru_layers", gru_layers, "kinaema: stacked GRU cells of the shared gate");
+    KinaemaSizes::visit(v);
     v.section("gru", gru);
     v.section("lru", lru);
     v.section("xlstm", xlstm);
@@ -95,13 +86,7 @@ struct StudentConfig {
   }
   void validate(const Validator& c) const {
     c.one_of("kind", kind, models::student_memory_kinds());
-    c.positive("slots", slots);
-    c.positive("dim", dim);
-    c.positive("layers", layers);
-    c.positive("heads", heads);
-    c.require(heads > 0 && dim % heads == 0, "heads", "must divide model.student.dim", heads);
-    c.positive("mlp_ratio", mlp_ratio);
-    c.positive("gru_layers", gru_layers);
+    KinaemaSizes::validate(c);
     gru.validate(c.section("gru"));
     lru.validate(c.section("lru"));
     xlstm.validate(c.section("xlstm"));

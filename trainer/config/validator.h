@@ -44,12 +44,7 @@ class Validator {
   }
   void one_of(const std::string& key, const std::string& value,
               std::initializer_list<const char*> allowed) const {
-    std::string list;
-    for (const char* a : allowed) {
-      if (value == a) return;
-      list += (list.empty() ? "" : "|") + std::string(a);
-    }
-    require(false, key, "must be one of " + list, "'" + value + "'");
+    one_of(key, value, std::vector<std::string>(allowed.begin(), allowed.end()));
   }
 
   void one_of(const std::string& key, const std::string& value, const std::vector<std::string>& allowed) const {
